@@ -1,0 +1,263 @@
+"""Guarded plugin loading and the registries that plugins fill.
+
+`Plugins.load()` registers the built-ins, then loads every entry point of the group
+``t2r`` one by one: a plugin that fails to import (or whose hook raises) is recorded
+as broken with its error and skipped, never fatal. A name registered twice is a
+`PluginError` naming both providers. ``T2R_DISABLE_PLUGINS=a,b`` skips the named
+plugins (entry-point names or built-in names) without importing them.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata as md
+import logging
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Generic, TypeVar
+
+import pluggy
+
+from t2r_toolkit import hookspecs
+from t2r_toolkit.errors import PluginError, T2RError, UnknownNameError
+
+log = logging.getLogger(__name__)
+
+ENTRY_POINT_GROUP = "t2r"
+DISABLE_ENV = "T2R_DISABLE_PLUGINS"
+
+# Built-in plugins: modules inside the toolkit that implement hooks exactly as an external plugin would.
+BUILTIN_PLUGINS: dict[str, str] = {
+    "builtin.hands": "t2r_toolkit.hands.builtin",
+    "builtin.sensors": "t2r_toolkit.sensors.builtin",
+}
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class Entry(Generic[T]):
+    """One registered thing: its name, the object, which plugin provided it, and its aliases."""
+
+    name: str
+    value: T
+    plugin: str
+    aliases: tuple[str, ...] = ()
+
+
+class Registry(Generic[T]):
+    """Name -> `Entry` for one kind (hands, tasks, ...), with aliases and duplicate detection."""
+
+    def __init__(self, kind: str):
+        self.kind = kind
+        self._entries: dict[str, Entry[T]] = {}
+        self._aliases: dict[str, str] = {}
+
+    def add(self, name: str, value: T, plugin: str, aliases: tuple[str, ...] = ()) -> None:
+        for key in (name, *aliases):
+            owner = self._owner(key)
+            if owner is not None:
+                raise PluginError(
+                    f"{self.kind[:-1]} name {key!r} is registered twice: by plugin {owner.plugin!r} "
+                    f"and by plugin {plugin!r}; disable one with {DISABLE_ENV}={plugin}"
+                )
+        self._entries[name] = Entry(name, value, plugin, tuple(aliases))
+        for alias in aliases:
+            self._aliases[alias] = name
+
+    def _owner(self, key: str) -> Entry[T] | None:
+        if key in self._entries:
+            return self._entries[key]
+        if key in self._aliases:
+            return self._entries[self._aliases[key]]
+        return None
+
+    def entry(self, name: str) -> Entry[T]:
+        found = self._owner(name)
+        if found is None:
+            raise UnknownNameError(self.kind[:-1].replace("_", " "), name, self.names(with_aliases=True))
+        return found
+
+    def get(self, name: str) -> T:
+        return self.entry(name).value
+
+    def names(self, with_aliases: bool = False) -> list[str]:
+        names = sorted(self._entries)
+        return sorted(names + list(self._aliases)) if with_aliases else names
+
+    def __iter__(self) -> Iterator[Entry[T]]:
+        return iter(self._entries[n] for n in self.names())
+
+    def __contains__(self, name: str) -> bool:
+        return self._owner(name) is not None
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+
+@dataclass
+class PluginInfo:
+    """What ``t2r plugins`` shows for one plugin."""
+
+    name: str
+    distribution: str | None
+    version: str | None
+    status: str  # "ok" | "broken" | "disabled"
+    hooks: list[str] = field(default_factory=list)
+    error: str | None = None
+    builtin: bool = False
+
+
+def _load_hand(path: Any) -> Any:
+    from t2r_toolkit.hands.spec import load_hand_spec
+
+    return load_hand_spec(Path(str(path)))
+
+
+def _load_layout(path: Any) -> Any:
+    from t2r_toolkit.sensors.layout import load_layout
+
+    return load_layout(Path(str(path)))
+
+
+# kind -> (hook name, loader for declarative kinds or None for `register(name, obj)` kinds)
+KINDS: dict[str, tuple[str, Callable[[Any], Any] | None]] = {
+    "hands": ("t2r_hands", _load_hand),
+    "tactile_layouts": ("t2r_tactile_layouts", _load_layout),
+    "sensor_drivers": ("t2r_sensor_drivers", None),
+    "tasks": ("t2r_tasks", None),
+    "retargeters": ("t2r_retargeters", None),
+}
+
+
+def disabled_plugins() -> set[str]:
+    return {p.strip() for p in os.environ.get(DISABLE_ENV, "").split(",") if p.strip()}
+
+
+class Plugins:
+    """The loaded plugin set: a pluggy manager, per-plugin status, and one `Registry` per kind."""
+
+    def __init__(self) -> None:
+        self.pm = pluggy.PluginManager(hookspecs.PROJECT)
+        self.pm.add_hookspecs(hookspecs)
+        self.info: dict[str, PluginInfo] = {}
+        self.registries: dict[str, Registry[Any]] = {kind: Registry(kind) for kind in KINDS}
+
+    # -- loading -------------------------------------------------------------------------------
+    @classmethod
+    def load(cls, *, entry_points: bool = True) -> Plugins:
+        self = cls()
+        disabled = disabled_plugins()
+        for name, module_name in BUILTIN_PLUGINS.items():
+            if name in disabled:
+                self.info[name] = PluginInfo(name, "t2r-toolkit", _version("t2r-toolkit"), "disabled", builtin=True)
+                continue
+            self._register(name, importlib.import_module(module_name), "t2r-toolkit", builtin=True)
+        if entry_points:
+            for ep in md.entry_points(group=ENTRY_POINT_GROUP):
+                dist = ep.dist.name if ep.dist is not None else None
+                version = ep.dist.version if ep.dist is not None else None
+                if ep.name in disabled:
+                    self.info[ep.name] = PluginInfo(ep.name, dist, version, "disabled")
+                    continue
+                if ep.name in self.info:
+                    raise PluginError(
+                        f"plugin name {ep.name!r} is used twice: by {self.info[ep.name].distribution!r} and by {dist!r}"
+                    )
+                try:
+                    module = ep.load()
+                except Exception as exc:  # a broken plugin must not take the toolkit down
+                    log.warning("plugin %r (%s) failed to load: %s", ep.name, dist, exc)
+                    self.info[ep.name] = PluginInfo(ep.name, dist, version, "broken", error=_describe(exc))
+                    continue
+                self._register(ep.name, module, dist, version=version)
+        self.pm.check_pending()
+        self._collect()
+        return self
+
+    def _register(self, name: str, module: Any, dist: str | None, *, version: str | None = None, builtin: bool = False) -> None:
+        try:
+            self.pm.register(module, name=name)
+            self.pm.check_pending()
+        except Exception as exc:
+            if self.pm.is_registered(module):
+                self.pm.unregister(module)
+            self.info[name] = PluginInfo(name, dist, version, "broken", error=_describe(exc), builtin=builtin)
+            return
+        hooks = sorted(h.name for h in self.pm.get_hookcallers(module) or [])
+        self.info[name] = PluginInfo(name, dist, version or _version(dist), "ok", hooks=hooks, builtin=builtin)
+
+    def _collect(self) -> None:
+        """Call each plugin's registration hooks separately, so each entry knows its provider."""
+        for kind, (hook_name, loader) in KINDS.items():
+            registry = self.registries[kind]
+            for impl in getattr(self.pm.hook, hook_name).get_hookimpls():
+                plugin = impl.plugin_name
+                staged: list[tuple[str, Any, tuple[str, ...]]] = []
+
+                def register(*args: Any, _staged=staged, _loader=loader) -> None:
+                    if _loader is not None:
+                        (path,) = args
+                        value = _loader(path)
+                        _staged.append((value.name, value, tuple(getattr(value, "aliases", ()))))
+                    else:
+                        name, obj = args
+                        _staged.append((name, obj, ()))
+
+                try:
+                    impl.function(register=register)
+                except T2RError as exc:
+                    self._mark_broken(plugin, f"{hook_name}: {exc}")
+                    continue
+                except Exception as exc:
+                    self._mark_broken(plugin, f"{hook_name}: {_describe(exc)}")
+                    continue
+                for name, value, aliases in staged:
+                    registry.add(name, value, plugin, aliases)
+
+    def _mark_broken(self, plugin: str, error: str) -> None:
+        log.warning("plugin %r is broken: %s", plugin, error)
+        info = self.info[plugin]
+        info.status = "broken"
+        info.error = error if info.error is None else f"{info.error}; {error}"
+
+    # -- access --------------------------------------------------------------------------------
+    def __getitem__(self, kind: str) -> Registry[Any]:
+        return self.registries[kind]
+
+    @property
+    def hands(self) -> Registry[Any]:
+        return self.registries["hands"]
+
+    def broken(self) -> list[PluginInfo]:
+        return [p for p in self.info.values() if p.status == "broken"]
+
+    def add_commands(self, app: Any) -> None:
+        self.pm.hook.t2r_commands(app=app)
+
+
+def _describe(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
+
+
+def _version(dist: str | None) -> str | None:
+    if dist is None:
+        return None
+    try:
+        return md.version(dist)
+    except md.PackageNotFoundError:
+        return None
+
+
+_loaded: Plugins | None = None
+
+
+def get_plugins(*, reload: bool = False) -> Plugins:
+    """The process-wide plugin set, loaded on first use."""
+    global _loaded
+    if _loaded is None or reload:
+        _loaded = Plugins.load()
+    return _loaded
