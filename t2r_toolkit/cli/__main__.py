@@ -1,0 +1,5 @@
+import sys
+
+from t2r_toolkit.cli import main
+
+sys.exit(main())

@@ -1,0 +1,110 @@
+"""``t2r hands``: list, show, check and scaffold robot hands."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from t2r_toolkit.cli.output import emit_json, table
+from t2r_toolkit.errors import ConfigError, ConfigErrors, T2RError
+from t2r_toolkit.hands.spec import HandSpec, load_hand_spec
+from t2r_toolkit.plugins import get_plugins
+
+app = typer.Typer(help="Robot hands: list, show, check, and scaffold a new hand plugin.", no_args_is_help=True)
+
+
+def get_hand_spec(name_or_path: str) -> HandSpec:
+    """A registered hand by name or alias, or a hand file by path."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.is_file():
+        return load_hand_spec(path)
+    return get_plugins().hands.get(name_or_path)
+
+
+@app.command("list")
+def list_hands(as_json: bool = typer.Option(False, "--json", help="Print JSON.")) -> None:
+    """Every registered hand: name, side, DoF, tactile regions, providing plugin."""
+    entries = list(get_plugins().hands)
+    if as_json:
+        emit_json([{"name": e.name, "aliases": list(e.aliases), "side": e.value.side, "dof": e.value.dof,
+                    "regions": e.value.region_names, "plugin": e.plugin, "file": str(e.value.file)} for e in entries])
+        return
+    rows = [(e.name, e.value.side, e.value.dof, len(e.value.region_names), " ".join(e.value.region_names) or "-", e.plugin)
+            for e in entries]
+    typer.echo(table(["NAME", "SIDE", "DOF", "K", "TACTILE REGIONS", "PLUGIN"], rows, right=(2, 3)))
+
+
+@app.command("show")
+def show(name: str = typer.Argument(..., help="Hand name, alias or path to a hand file.")) -> None:
+    """Joints with limits, the keypoint map, tactile regions with their geoms and human pairs."""
+    import numpy as np
+
+    from t2r_toolkit.hands.model import build_hand
+
+    spec = get_hand_spec(name)
+    hand = build_hand(spec)
+    typer.echo(f"{spec.name} ({spec.side} hand, {spec.dof} DoF) from {spec.file}")
+    if spec.description:
+        typer.echo(spec.description)
+    typer.echo(f"model: {spec.model_path.name}  base body: {spec.base.body}")
+    typer.echo("\njoints (action order):")
+    rows = [(i, j, f"{lo:+.3f}", f"{hi:+.3f}", f"{np.degrees(lo):+.1f}..{np.degrees(hi):+.1f}")
+            for i, (j, lo, hi) in enumerate(zip(spec.joints, hand.lower, hand.upper))]
+    typer.echo(table(["#", "JOINT", "LOWER", "UPPER", "DEG"], rows, right=(0,)))
+    if hand.report.mimic_joints:
+        typer.echo("\nmimic joints (equality constraints): " +
+                   ", ".join(f"{j} <- {leader}" for j, leader in hand.report.mimic_joints.items()))
+    typer.echo("\nkeypoints (human MANO index -> robot frame):")
+    typer.echo(table(["HUMAN", "FRAME", "TYPE", "WEIGHT"],
+                     [(k.human, k.frame, k.type, k.weight) for k in spec.keypoints], right=(0,)))
+    typer.echo("\ntactile regions:")
+    typer.echo(table(["REGION", "HUMAN", "SENSOR", "GEOMS"],
+                     [(r, c.human, c.sensor or "-", " ".join(c.geoms)) for r, c in spec.tactile_regions.items()]))
+
+
+@app.command("check")
+def check(name_or_path: str = typer.Argument(..., help="Hand name, alias or path to a hand file.")) -> None:
+    """Compile the hand, resolve every name, check its kinematics. Exit 0 when sound, 2 otherwise."""
+    from t2r_toolkit.hands.check import check_hand
+
+    try:
+        spec = get_hand_spec(name_or_path)
+    except ConfigErrors as exc:
+        _report(exc.errors)
+    except ConfigError as exc:
+        _report([exc])
+    result = check_hand(spec)  # build warnings (dropped meshes, ...) go to the log
+    if not result.ok:
+        _report(result.problems)
+    facts = result.facts
+    typer.echo(f"{spec.name}: ok ({facts['dof']} DoF, {len(facts['regions'])} tactile regions, "
+               f"{facts['bodies']} bodies, {facts['geoms']} geoms)")
+
+
+def _report(problems: list[ConfigError]) -> None:
+    for problem in problems:
+        typer.echo(str(problem), err=True)
+    raise typer.Exit(2)
+
+
+@app.command("new")
+def new(
+    name: str = typer.Argument(..., help="Hand name, e.g. inspire_right."),
+    urdf: Path = typer.Option(..., "--urdf", exists=False, help="The hand's URDF."),
+    out: Path = typer.Option(..., "--out", help="Folder to write the plugin package into."),
+    side: str = typer.Option("", "--side", help="right or left (default: guessed from the name)."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing folder."),
+) -> None:
+    """Scaffold a hand plugin package from a URDF; then `pip install OUT` and `t2r hands check NAME`."""
+    from t2r_toolkit.hands.scaffold import scaffold_hand
+
+    if not urdf.is_file():
+        raise T2RError(f"--urdf: no such file: {urdf}")
+    result = scaffold_hand(name, urdf, out, side=side or None, force=force)
+    for warning in result.warnings:
+        typer.echo(f"warning: {warning}", err=True)
+    typer.echo(f"wrote {result.package_dir} ({len(result.joints)} actuated joints, "
+               f"{len(result.mimic)} mimic joints, {len(result.tips)} fingertip frames)")
+    typer.echo(f"next: fill the tactile regions in {result.hand_file}, then:\n"
+               f"  pip install {out}\n  t2r hands check {name}")

@@ -1,0 +1,1 @@
+"""Robot hands: the declarative hand file, MuJoCo model building, checks and scaffolding."""

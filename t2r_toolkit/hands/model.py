@@ -1,0 +1,296 @@
+"""Build a hand's MuJoCo model from its hand file, through `mujoco.MjSpec`.
+
+`hand_mjspec(spec)` loads the MJCF or URDF, gives URDF fingertip frames back as sites,
+handles missing collision meshes, adds one position actuator per joint of the hand
+file and one contact sensor per tactile-region geom, and optionally mounts the hand on a
+6-DoF floating base (as an arm would carry it). `build_hand(spec)` compiles it and binds
+the names to indices in a `HandModel`, the runtime object every later stage uses.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import mujoco
+import numpy as np
+
+from t2r_toolkit.errors import ConfigError, ConfigErrors, T2RError
+from t2r_toolkit.hands.spec import HandSpec
+from t2r_toolkit.hands.urdf import prepare_urdf
+
+log = logging.getLogger(__name__)
+
+BaseMode = Literal["fixed", "floating"]
+BASE_JOINTS = ("base_x", "base_y", "base_z", "base_rx", "base_ry", "base_rz")
+"""Floating-base joints: slides along the root's x, y, z, then hinges about x, y, z (intrinsic XYZ)."""
+REGION_SENSOR_PREFIX = "t2r_region_"
+CONTACT_DATA = 1 | 2  # mjtConDataField bits: found (1) + force (2): 4 values per sensor
+CONTACT_REDUCE_NETFORCE = 3
+
+
+@dataclass
+class BuildReport:
+    """What the builder changed or noticed while building (shown by ``t2r hands check``)."""
+
+    warnings: list[str] = field(default_factory=list)
+    added_sites: list[str] = field(default_factory=list)
+    dropped_geoms: list[str] = field(default_factory=list)
+    mimic_joints: dict[str, str] = field(default_factory=dict)
+    """mimic joint -> leader joint (kept as MuJoCo joint equality constraints)."""
+
+
+def _warn(report: BuildReport, message: str) -> None:
+    report.warnings.append(message)
+    log.warning(message)
+
+
+def _fail(spec: HandSpec, field_: str, message: str) -> ConfigError:
+    return ConfigError(spec.file.name, field_, message)
+
+
+def load_model_spec(spec: HandSpec, report: BuildReport) -> mujoco.MjSpec:
+    """The hand's model file as an MjSpec, without any toolkit additions."""
+    path = spec.model_path
+    if not path.is_file():
+        raise _fail(spec, "model", f"model file not found: {path}")
+    suffix = path.suffix.lower()
+    if suffix == ".urdf":
+        return _load_urdf(spec, path, report)
+    if suffix == ".xml":
+        mj = mujoco.MjSpec.from_file(str(path))
+        _check_mjcf_meshes(spec, mj, path, report)
+        return mj
+    raise _fail(spec, "model", f"unsupported model type {path.suffix!r}; expected .xml (MJCF) or .urdf")
+
+
+def _load_urdf(spec: HandSpec, path: Path, report: BuildReport) -> mujoco.MjSpec:
+    drop = spec.collision.drop_missing_meshes
+    prepared = prepare_urdf(path, drop_missing_meshes=drop)
+    if prepared.missing_meshes and not drop:
+        names = ", ".join(f"{link}: {mesh}" for link, mesh in prepared.missing_meshes)
+        raise _fail(spec, "model", f"{len(prepared.missing_meshes)} collision mesh(es) missing ({names}); "
+                    "ship them, or set collision.drop_missing_meshes = true")
+    if prepared.missing_meshes:
+        links = ", ".join(dict.fromkeys(link for link, _ in prepared.missing_meshes))
+        _warn(report, f"{path.name}: {len(prepared.missing_meshes)} collision mesh(es) missing; "
+                      f"their geoms were dropped on links: {links}")
+    report.dropped_geoms += prepared.dropped
+    try:
+        mj = mujoco.MjSpec.from_string(prepared.xml)
+    except Exception as exc:
+        raise _fail(spec, "model", f"MuJoCo cannot read the URDF: {exc}") from None
+    mj.modelfiledir = str(path.parent)
+    # a URDF carries no integrator: use the implicit one, stable with stiff position actuators
+    mj.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # Fingertip frames are massless leaf links on fixed joints: make each a site of the same name
+    # on its parent (dropping the empty body); links that carry geoms keep their body and get a site too.
+    for link in prepared.frame_links:
+        body = mj.body(link)
+        if body is None:
+            continue
+        parent = body.parent
+        is_empty = not body.geoms and not body.bodies and body.mass == 0
+        if is_empty and parent is not None and parent.name != "world":
+            parent.add_site(name=link, pos=body.pos, quat=body.quat, size=[0.004, 0, 0], group=3)
+            mj.delete(body)
+        else:
+            body.add_site(name=link, size=[0.004, 0, 0], group=3)
+        report.added_sites.append(link)
+    report.mimic_joints = {j: leader for j, (leader, _, _) in prepared.mimic.items()}
+    return mj
+
+
+def _check_mjcf_meshes(spec: HandSpec, mj: mujoco.MjSpec, path: Path, report: BuildReport) -> None:
+    meshdir = Path(mj.meshdir) if mj.meshdir else Path()
+    base = meshdir if meshdir.is_absolute() else path.parent / meshdir
+    missing = [m for m in mj.meshes if m.file and not (base / m.file).is_file()]
+    if not missing:
+        return
+    if not spec.collision.drop_missing_meshes:
+        names = ", ".join(m.file for m in missing)
+        raise _fail(spec, "model", f"{len(missing)} mesh file(s) missing ({names}); ship them, "
+                    "or set collision.drop_missing_meshes = true")
+    gone = {m.name for m in missing}
+    for geom in list(mj.geoms):
+        if geom.type == mujoco.mjtGeom.mjGEOM_MESH and geom.meshname in gone:
+            report.dropped_geoms.append(geom.name)
+            mj.delete(geom)
+    _warn(report, f"{path.name}: {len(missing)} mesh file(s) missing ({', '.join(m.file for m in missing)}); "
+                  f"their geoms were dropped: {', '.join(report.dropped_geoms)}")
+    for mesh in missing:
+        mj.delete(mesh)
+
+
+def hand_mjspec(spec: HandSpec, *, base: BaseMode = "fixed", report: BuildReport | None = None) -> mujoco.MjSpec:
+    """The hand as an MjSpec with the toolkit's actuators and region sensors (not compiled).
+
+    Raises `ConfigErrors` listing every name of the hand file that the model does not have.
+    """
+    from t2r_toolkit.hands.check import resolve_names
+
+    report = report if report is not None else BuildReport()
+    mj = load_model_spec(spec, report)
+    problems = resolve_names(spec, mj)
+    if problems:
+        raise problems[0] if len(problems) == 1 else ConfigErrors(problems)
+    if base == "floating":
+        _add_floating_base(spec, mj)
+    _add_actuators(spec, mj)
+    _add_region_sensors(spec, mj)
+    return mj
+
+
+def _add_floating_base(spec: HandSpec, mj: mujoco.MjSpec) -> None:
+    roots = list(mj.worldbody.bodies)
+    if len(roots) != 1:
+        raise _fail(spec, "model", f"a floating base needs one root body, the model has {len(roots)}")
+    root = roots[0]
+    if root.joints:
+        raise _fail(spec, "model", f"root body {root.name!r} already has joints; cannot add a floating base")
+    axes = np.eye(3)
+    for name, axis in zip(BASE_JOINTS[:3], axes):
+        root.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis, range=[-2.0, 2.0], damping=5.0)
+    for name, axis in zip(BASE_JOINTS[3:], axes):
+        root.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis, range=[-2 * np.pi, 2 * np.pi],
+                       damping=0.5)
+    # the arm carries the hand's weight
+    stack = [root]
+    while stack:
+        body = stack.pop()
+        body.gravcomp = 1.0
+        stack.extend(body.bodies)
+    for name in BASE_JOINTS:
+        kp = spec.base.position_kp if name in BASE_JOINTS[:3] else spec.base.rotation_kp
+        act = mj.add_actuator(name=f"act_{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_position(kp=kp, kv=2 * np.sqrt(kp) * 0.3)
+
+
+def _add_actuators(spec: HandSpec, mj: mujoco.MjSpec) -> None:
+    cfg = spec.actuators
+    if cfg.from_model:
+        return
+    existing = [a for a in mj.actuators if a.target in set(spec.joints)]
+    if existing:
+        raise _fail(spec, "actuators.from_model", f"the model already actuates {', '.join(a.target for a in existing)}; "
+                    "set actuators.from_model = true to use its actuators")
+    for name in spec.joints:
+        override = cfg.joints.get(name)
+        kp = (override.kp if override and override.kp else None) or cfg.kp
+        kv = override.kv if override and override.kv is not None else cfg.kv
+        limit = (override.force_limit if override and override.force_limit else None) or cfg.force_limit
+        joint = mj.joint(name)
+        if cfg.armature is not None:
+            joint.armature = cfg.armature
+        act = mj.add_actuator(name=f"act_{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_position(kp=kp, kv=kv)
+        act.ctrlrange = joint.range
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        if limit is not None:
+            act.forcerange = [-limit, limit]
+            act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+
+
+def _add_region_sensors(spec: HandSpec, mj: mujoco.MjSpec) -> None:
+    for region, cfg in spec.tactile_regions.items():
+        for k, geom in enumerate(cfg.geoms):
+            name = REGION_SENSOR_PREFIX + region + ("" if len(cfg.geoms) == 1 else f"_{k}")
+            sensor = mj.add_sensor(name=name, type=mujoco.mjtSensor.mjSENS_CONTACT,
+                                   objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=geom)
+            sensor.intprm[:3] = [CONTACT_DATA, CONTACT_REDUCE_NETFORCE, 1]
+
+
+class HandModel:
+    """A compiled hand (alone or inside a scene) with its names bound to MuJoCo indices.
+
+    ``prefix`` is the name prefix the hand got when it was attached into a scene.
+    Shapes: ``q`` is ``(dof,)`` [rad] in the hand file's joint order; region forces ``(K,)`` [N]
+    in the hand file's region order.
+    """
+
+    def __init__(self, spec: HandSpec, model: mujoco.MjModel, *, prefix: str = "", report: BuildReport | None = None):
+        self.spec = spec
+        self.model = model
+        self.prefix = prefix
+        self.report = report or BuildReport()
+
+        def jid(name: str) -> int:
+            i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, prefix + name)
+            if i < 0:
+                raise T2RError(f"joint {prefix + name!r} of hand {spec.name!r} is not in the compiled model")
+            return i
+
+        self.joint_ids = np.array([jid(n) for n in spec.joints])
+        self.qpos_adr = model.jnt_qposadr[self.joint_ids].copy()
+        self.dof_adr = model.jnt_dofadr[self.joint_ids].copy()
+        self.lower = model.jnt_range[self.joint_ids, 0].copy()
+        self.upper = model.jnt_range[self.joint_ids, 1].copy()
+        self.floating = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, prefix + BASE_JOINTS[0]) >= 0
+        base_ids = [jid(n) for n in BASE_JOINTS] if self.floating else []
+        self.base_qpos_adr = model.jnt_qposadr[base_ids].astype(int) if base_ids else np.zeros(0, int)
+        self.actuator_ids = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{prefix}act_{n}")
+                                      for n in [*spec.joints, *(BASE_JOINTS if self.floating else ())]])
+        self.base_body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, prefix + spec.base.body)
+        self.region_names = list(spec.tactile_regions)
+        self._region_rows: list[np.ndarray] = []
+        for region, cfg in spec.tactile_regions.items():
+            names = [REGION_SENSOR_PREFIX + region + ("" if len(cfg.geoms) == 1 else f"_{k}") for k in range(len(cfg.geoms))]
+            ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, prefix + n) for n in names]
+            # the net force vector (3 values after "found") of each sensor of this region
+            self._region_rows.append(np.array([model.sensor_adr[i] + 1 + np.arange(3) for i in ids if i >= 0]))
+        self.keypoint_ids = [self._frame_id(kp.frame, kp.type) for kp in spec.keypoints]
+
+    def _frame_id(self, name: str, kind: str) -> int:
+        obj = mujoco.mjtObj.mjOBJ_SITE if kind == "site" else mujoco.mjtObj.mjOBJ_BODY
+        return mujoco.mj_name2id(self.model, obj, self.prefix + name)
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def dof(self) -> int:
+        return len(self.joint_ids)
+
+    def set_q(self, data: mujoco.MjData, q: np.ndarray) -> None:
+        """Write joint angles ``q (dof,)`` [rad] into ``data.qpos``."""
+        data.qpos[self.qpos_adr] = q
+
+    def get_q(self, data: mujoco.MjData) -> np.ndarray:
+        return data.qpos[self.qpos_adr].copy()
+
+    def clip(self, q: np.ndarray) -> np.ndarray:
+        return np.clip(q, self.lower, self.upper)
+
+    def region_forces(self, data: mujoco.MjData | np.ndarray) -> np.ndarray:
+        """Magnitude of the net contact force on each tactile region [N], ``(K,)`` (or ``(N, K)`` for batched sensordata)."""
+        sensordata = data.sensordata if isinstance(data, mujoco.MjData) else np.asarray(data)
+        out = []
+        for rows in self._region_rows:
+            vec = sensordata[..., rows].sum(axis=-2)  # sum of the region's geom net-force vectors
+            out.append(np.linalg.norm(vec, axis=-1))
+        return np.stack(out, axis=-1)
+
+    def keypoint_positions(self, data: mujoco.MjData) -> np.ndarray:
+        """World positions of the hand file's keypoint frames, ``(len(keypoints), 3)`` [m]."""
+        rows = []
+        for kp, i in zip(self.spec.keypoints, self.keypoint_ids):
+            rows.append(data.site_xpos[i] if kp.type == "site" else data.xpos[i])
+        return np.array(rows).reshape(-1, 3)
+
+    def __repr__(self) -> str:
+        return (f"HandModel({self.spec.name!r}, dof={self.dof}, regions={self.region_names}, "
+                f"floating={self.floating}, nbody={self.model.nbody}, ngeom={self.model.ngeom})")
+
+
+def build_hand(spec: HandSpec, *, base: BaseMode = "fixed") -> HandModel:
+    """Compile the hand alone (world = its base frame) and bind its names."""
+    report = BuildReport()
+    mj = hand_mjspec(spec, base=base, report=report)
+    try:
+        model = mj.compile()
+    except Exception as exc:
+        raise _fail(spec, "model", f"MuJoCo cannot compile the model: {exc}") from None
+    return HandModel(spec, model, report=report)

@@ -1,0 +1,303 @@
+"""The hand description: one TOML file per hand and side, validated on load.
+
+Every field is documented in ``docs/hand-file.md``. Names inside the file (joints,
+bodies, sites, geoms) are resolved against the compiled model by
+`t2r_toolkit.hands.check`; this module only checks the file's own structure.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
+
+from t2r_toolkit.errors import ConfigError, ConfigErrors
+
+HUMAN_REGIONS = ("T1", "T2", "T3", "T4", "T5", "P1", "P2", "P3", "P4")
+"""Semantic human tactile regions: fingertips thumb..little (T1-T5), palm quadrants (P1-P4)."""
+
+NUM_HUMAN_KEYPOINTS = 21
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Quat = Annotated[list[float], Field(min_length=4, max_length=4)]
+PositiveFloat = Annotated[float, Field(gt=0)]
+NonNegFloat = Annotated[float, Field(ge=0)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Pose(_Model):
+    """A rigid transform: ``pos`` [m] and either ``quat`` (wxyz) or ``rpy`` [rad, fixed-axis XYZ]."""
+
+    pos: Vec3 = [0.0, 0.0, 0.0]
+    quat: Quat | None = None
+    rpy: Vec3 | None = None
+
+    @model_validator(mode="after")
+    def _one_rotation(self) -> Pose:
+        if self.quat is not None and self.rpy is not None:
+            raise ValueError("give either quat or rpy, not both")
+        if self.quat is not None and not np.isclose(np.linalg.norm(self.quat), 1.0, atol=1e-3):
+            raise ValueError(f"quat must be a unit quaternion (wxyz), norm is {np.linalg.norm(self.quat):.4f}")
+        return self
+
+    def wxyz(self) -> np.ndarray:
+        """The rotation as a unit quaternion, wxyz."""
+        if self.quat is not None:
+            q = np.asarray(self.quat, float)
+            return q / np.linalg.norm(q)
+        if self.rpy is not None:
+            return rpy_to_wxyz(self.rpy)
+        return np.array([1.0, 0.0, 0.0, 0.0])
+
+    def matrix(self) -> np.ndarray:
+        """The transform as a 4x4 homogeneous matrix."""
+        T = np.eye(4)
+        T[:3, :3] = wxyz_to_matrix(self.wxyz())
+        T[:3, 3] = self.pos
+        return T
+
+
+class Base(_Model):
+    """The wrist/base body the arm (or floating base) moves, and how it sits on the human wrist."""
+
+    body: str
+    mount: Pose = Pose()
+    """T_wrist_base: the pose of ``body`` in the human wrist (operator) frame."""
+    position_kp: PositiveFloat = 2000.0
+    """Floating-base translation gain [N/m] (the arm is stiff)."""
+    rotation_kp: PositiveFloat = 50.0
+    """Floating-base rotation gain [N m / rad]."""
+
+
+class JointGains(_Model):
+    kp: PositiveFloat | None = None
+    kv: NonNegFloat | None = None
+    force_limit: PositiveFloat | None = None
+
+
+class Actuators(_Model):
+    """Position actuators added on every joint of ``joints`` (order = action order)."""
+
+    kp: PositiveFloat
+    """Position gain [N m / rad]."""
+    kv: NonNegFloat = 0.0
+    """Velocity damping of the actuator [N m s / rad]."""
+    force_limit: PositiveFloat | None = None
+    """Actuator torque limit [N m]; default: the joint's ``actuatorfrcrange`` from the model, if any."""
+    armature: NonNegFloat | None = None
+    """Reflected rotor inertia added to every actuated joint [kg m^2]; none keeps the model's own.
+    Light URDF links without it make stiff position control unstable at the usual 2 ms step."""
+    joints: dict[str, JointGains] = {}
+    """Per-joint overrides, by joint name."""
+    from_model: bool = False
+    """Use the actuators the model file already defines instead of adding position actuators."""
+
+
+class Keypoint(_Model):
+    """A human keypoint (MANO/MediaPipe index 0-20) and the robot frame that should follow it."""
+
+    human: Annotated[int, Field(ge=0, lt=NUM_HUMAN_KEYPOINTS)]
+    frame: str
+    type: Literal["site", "body"] = "site"
+    weight: NonNegFloat = 1.0
+
+
+class Region(_Model):
+    """A robot tactile region: the geoms whose contact force it sums, its human pair, its real sensor."""
+
+    geoms: Annotated[list[str], Field(min_length=1)]
+    human: str
+    """The human region it pairs with (T1-T5, P1-P4)."""
+    sensor: str | None = None
+    """The real sensor channel measuring it, ``DRIVER:CHANNEL`` (e.g. ``twintac:0``, ``fsr:2``)."""
+    description: str = ""
+
+    @field_validator("human")
+    @classmethod
+    def _known_region(cls, value: str) -> str:
+        if value not in HUMAN_REGIONS:
+            raise ValueError(f"unknown human region {value!r}; expected one of {', '.join(HUMAN_REGIONS)}")
+        return value
+
+    @field_validator("sensor")
+    @classmethod
+    def _sensor_channel(cls, value: str | None) -> str | None:
+        if value is not None:
+            driver, _, channel = value.partition(":")
+            if not driver or not channel.isdigit():
+                raise ValueError(f"sensor must be DRIVER:CHANNEL (e.g. 'twintac:0'), got {value!r}")
+        return value
+
+
+class ResidualLimits(_Model):
+    """Largest residual |a_i| the RL teacher may add to the reference without penalty."""
+
+    default: NonNegFloat = 0.3
+    """Finger joints [rad]."""
+    joints: dict[str, NonNegFloat] = {}
+    base_position: NonNegFloat = 0.02
+    """Floating-base translation [m]."""
+    base_rotation: NonNegFloat = 0.1
+    """Floating-base rotation [rad]."""
+
+
+class Retarget(_Model):
+    """Defaults for the kinematic retargeter."""
+
+    scale: PositiveFloat = 1.0
+    """Human keypoint vectors are multiplied by this before becoming robot targets."""
+    lowpass_cutoff_hz: PositiveFloat | None = 8.0
+    """First-order low-pass on the joint targets; none disables it."""
+    posture_cost: NonNegFloat = 1e-3
+
+
+class Collision(_Model):
+    drop_missing_meshes: bool = False
+    """Drop collision geoms whose mesh file is missing (with a warning) instead of failing."""
+
+
+class HandSpec(_Model):
+    """A validated hand file. Build its runtime model with `t2r_toolkit.hands.model.build_hand`."""
+
+    name: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*$")]
+    aliases: list[str] = []
+    side: Literal["right", "left"]
+    description: str = ""
+    model: str
+    """MJCF (.xml) or URDF (.urdf) path, relative to this file."""
+    joints: Annotated[list[str], Field(min_length=1)]
+    """The actuated joints, in action order."""
+    base: Base
+    actuators: Actuators
+    keypoints: list[Keypoint] = []
+    tactile_regions: dict[str, Region] = {}
+    residual_limits: ResidualLimits = ResidualLimits()
+    retarget: Retarget = Retarget()
+    collision: Collision = Collision()
+
+    _file: Path = PrivateAttr(default=Path("<memory>"))
+
+    @field_validator("joints")
+    @classmethod
+    def _unique_joints(cls, joints: list[str]) -> list[str]:
+        seen = set()
+        for name in joints:
+            if name in seen:
+                raise ValueError(f"joint {name!r} is listed twice")
+            seen.add(name)
+        return joints
+
+    @property
+    def file(self) -> Path:
+        """The TOML file this spec was read from."""
+        return self._file
+
+    @property
+    def model_path(self) -> Path:
+        return (self._file.parent / self.model).resolve()
+
+    @property
+    def dof(self) -> int:
+        return len(self.joints)
+
+    @property
+    def region_names(self) -> list[str]:
+        return list(self.tactile_regions)
+
+
+def load_hand_spec(path: Path | str) -> HandSpec:
+    """Read and validate a hand TOML file; every problem is a `ConfigError` naming file and field."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(str(path), "", "no such hand file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(path.name, "", f"not valid TOML: {exc}") from None
+    return parse_hand_spec(raw, path)
+
+
+def parse_hand_spec(raw: dict, path: Path | str) -> HandSpec:
+    path = Path(path)
+    try:
+        spec = HandSpec.model_validate(raw)
+    except ValidationError as exc:
+        errors = [ConfigError(path.name, _loc(err["loc"]), _message(err, raw)) for err in exc.errors()]
+        raise (errors[0] if len(errors) == 1 else ConfigErrors(errors)) from None
+    spec._file = path.resolve()
+    return spec
+
+
+def _loc(loc: tuple) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _message(err: dict, raw: dict) -> str:
+    kind = err["type"]
+    if kind == "extra_forbidden":
+        parent = _model_at(err["loc"][:-1])
+        valid = ", ".join(parent.model_fields) if parent is not None else ""
+        return f"unknown key; expected one of: {valid}" if valid else "unknown key"
+    if kind == "missing":
+        return "required field is missing"
+    msg = err["msg"]
+    return msg.removeprefix("Value error, ")
+
+
+def _model_at(loc: tuple) -> type[BaseModel] | None:
+    """The pydantic model class that a location path points into (to list its valid keys)."""
+    model: type[BaseModel] | None = HandSpec
+    for part in loc:
+        if model is None:
+            return None
+        if isinstance(part, int):
+            continue
+        field = model.model_fields.get(part)
+        if field is None:
+            # a dict key (region name, joint name): the value type is the model
+            continue
+        model = _inner_model(field.annotation)
+    return model
+
+
+def _inner_model(annotation) -> type[BaseModel] | None:
+    import typing
+
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in typing.get_args(annotation):
+        found = _inner_model(arg)
+        if found is not None:
+            return found
+    return None
+
+
+# -- small rotation helpers (wxyz, MuJoCo's order) ----------------------------------------------
+def rpy_to_wxyz(rpy) -> np.ndarray:
+    """URDF roll-pitch-yaw (fixed axes X, Y, Z: R = Rz(y) Ry(p) Rx(r)) to a wxyz quaternion."""
+    r, p, y = (0.5 * float(a) for a in rpy)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array([
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ])
+
+
+def wxyz_to_matrix(q) -> np.ndarray:
+    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
