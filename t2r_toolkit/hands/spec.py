@@ -7,14 +7,13 @@ bodies, sites, geoms) are resolved against the compiled model by
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
+from pydantic import Field, PrivateAttr, field_validator, model_validator
 
-from t2r_toolkit.errors import ConfigError, ConfigErrors
+from t2r_toolkit.config import StrictModel, read_toml, validate
 
 HUMAN_REGIONS = ("T1", "T2", "T3", "T4", "T5", "P1", "P2", "P3", "P4")
 """Semantic human tactile regions: fingertips thumb..little (T1-T5), palm quadrants (P1-P4)."""
@@ -27,11 +26,7 @@ PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
 
 
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class Pose(_Model):
+class Pose(StrictModel):
     """A rigid transform: ``pos`` [m] and either ``quat`` (wxyz) or ``rpy`` [rad, fixed-axis XYZ]."""
 
     pos: Vec3 = [0.0, 0.0, 0.0]
@@ -63,7 +58,7 @@ class Pose(_Model):
         return T
 
 
-class Base(_Model):
+class Base(StrictModel):
     """The wrist/base body the arm (or floating base) moves, and how it sits on the human wrist."""
 
     body: str
@@ -75,13 +70,13 @@ class Base(_Model):
     """Floating-base rotation gain [N m / rad]."""
 
 
-class JointGains(_Model):
+class JointGains(StrictModel):
     kp: PositiveFloat | None = None
     kv: NonNegFloat | None = None
     force_limit: PositiveFloat | None = None
 
 
-class Actuators(_Model):
+class Actuators(StrictModel):
     """Position actuators added on every joint of ``joints`` (order = action order)."""
 
     kp: PositiveFloat
@@ -99,7 +94,7 @@ class Actuators(_Model):
     """Use the actuators the model file already defines instead of adding position actuators."""
 
 
-class Keypoint(_Model):
+class Keypoint(StrictModel):
     """A human keypoint (MANO/MediaPipe index 0-20) and the robot frame that should follow it."""
 
     human: Annotated[int, Field(ge=0, lt=NUM_HUMAN_KEYPOINTS)]
@@ -108,7 +103,7 @@ class Keypoint(_Model):
     weight: NonNegFloat = 1.0
 
 
-class Region(_Model):
+class Region(StrictModel):
     """A robot tactile region: the geoms whose contact force it sums, its human pair, its real sensor."""
 
     geoms: Annotated[list[str], Field(min_length=1)]
@@ -135,7 +130,7 @@ class Region(_Model):
         return value
 
 
-class ResidualLimits(_Model):
+class ResidualLimits(StrictModel):
     """Largest residual |a_i| the RL teacher may add to the reference without penalty."""
 
     default: NonNegFloat = 0.3
@@ -147,7 +142,7 @@ class ResidualLimits(_Model):
     """Floating-base rotation [rad]."""
 
 
-class Retarget(_Model):
+class Retarget(StrictModel):
     """Defaults for the kinematic retargeter."""
 
     scale: PositiveFloat = 1.0
@@ -157,12 +152,12 @@ class Retarget(_Model):
     posture_cost: NonNegFloat = 1e-3
 
 
-class Collision(_Model):
+class Collision(StrictModel):
     drop_missing_meshes: bool = False
     """Drop collision geoms whose mesh file is missing (with a warning) instead of failing."""
 
 
-class HandSpec(_Model):
+class HandSpec(StrictModel):
     """A validated hand file. Build its runtime model with `t2r_toolkit.hands.model.build_hand`."""
 
     name: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*$")]
@@ -213,72 +208,13 @@ class HandSpec(_Model):
 
 def load_hand_spec(path: Path | str) -> HandSpec:
     """Read and validate a hand TOML file; every problem is a `ConfigError` naming file and field."""
-    path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(str(path), "", "no such hand file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(path.name, "", f"not valid TOML: {exc}") from None
-    return parse_hand_spec(raw, path)
+    return parse_hand_spec(read_toml(path, "hand file"), path)
 
 
 def parse_hand_spec(raw: dict, path: Path | str) -> HandSpec:
-    path = Path(path)
-    try:
-        spec = HandSpec.model_validate(raw)
-    except ValidationError as exc:
-        errors = [ConfigError(path.name, _loc(err["loc"]), _message(err, raw)) for err in exc.errors()]
-        raise (errors[0] if len(errors) == 1 else ConfigErrors(errors)) from None
-    spec._file = path.resolve()
+    spec = validate(HandSpec, raw, path)
+    spec._file = Path(path).resolve()
     return spec
-
-
-def _loc(loc: tuple) -> str:
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
-
-
-def _message(err: dict, raw: dict) -> str:
-    kind = err["type"]
-    if kind == "extra_forbidden":
-        parent = _model_at(err["loc"][:-1])
-        valid = ", ".join(parent.model_fields) if parent is not None else ""
-        return f"unknown key; expected one of: {valid}" if valid else "unknown key"
-    if kind == "missing":
-        return "required field is missing"
-    msg = err["msg"]
-    return msg.removeprefix("Value error, ")
-
-
-def _model_at(loc: tuple) -> type[BaseModel] | None:
-    """The pydantic model class that a location path points into (to list its valid keys)."""
-    model: type[BaseModel] | None = HandSpec
-    for part in loc:
-        if model is None:
-            return None
-        if isinstance(part, int):
-            continue
-        field = model.model_fields.get(part)
-        if field is None:
-            # a dict key (region name, joint name): the value type is the model
-            continue
-        model = _inner_model(field.annotation)
-    return model
-
-
-def _inner_model(annotation) -> type[BaseModel] | None:
-    import typing
-
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return annotation
-    for arg in typing.get_args(annotation):
-        found = _inner_model(arg)
-        if found is not None:
-            return found
-    return None
 
 
 # -- small rotation helpers (wxyz, MuJoCo's order) ----------------------------------------------

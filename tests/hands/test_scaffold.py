@@ -64,7 +64,6 @@ def test_hands_new_scaffolds_an_installable_plugin_that_checks(tmp_path, name, u
 def test_mimic_joints_follow_their_leader_in_simulation(tmp_path):
     """The scaffolded Inspire hand moves its mimic joints with the actuated ones (MuJoCo joint equalities)."""
     import mujoco
-    import numpy as np
 
     from t2r_toolkit.hands.model import build_hand
     from t2r_toolkit.hands.scaffold import scaffold_hand
