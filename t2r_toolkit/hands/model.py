@@ -138,6 +138,8 @@ def hand_mjspec(spec: HandSpec, *, base: BaseMode = "fixed", report: BuildReport
         raise problems[0] if len(problems) == 1 else ConfigErrors(problems)
     if base == "floating":
         _add_floating_base(spec, mj)
+    else:
+        _exclude_welded_parents(mj)
     _add_actuators(spec, mj)
     _add_region_sensors(spec, mj)
     return mj
@@ -166,6 +168,21 @@ def _add_floating_base(spec: HandSpec, mj: mujoco.MjSpec) -> None:
         kp = spec.base.position_kp if name in BASE_JOINTS[:3] else spec.base.rotation_kp
         act = mj.add_actuator(name=f"act_{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_position(kp=kp, kv=2 * np.sqrt(kp) * 0.3)
+
+
+def _exclude_welded_parents(mj: mujoco.MjSpec) -> None:
+    """With the hand welded to the world, MuJoCo no longer filters contacts between the welded bodies and their
+    jointed children (it does when the root moves), so overlapping palm and finger-base boxes would collide."""
+    existing = {frozenset((e.bodyname1, e.bodyname2)) for e in mj.excludes}
+    stack = list(mj.worldbody.bodies)
+    while stack:
+        body = stack.pop()
+        if body.joints:
+            continue  # from here on the hand moves and parent filtering applies
+        for child in body.bodies:
+            if child.joints and frozenset((body.name, child.name)) not in existing:
+                mj.add_exclude(bodyname1=body.name, bodyname2=child.name)
+            stack.append(child)
 
 
 def _add_actuators(spec: HandSpec, mj: mujoco.MjSpec) -> None:

@@ -39,12 +39,17 @@ def test_region_sensor_reads_a_press_on_its_geom_only(name):
 
 
 def _press(spec, geom_name: str) -> np.ndarray:
-    """Push a small kinematic sphere 12 mm into the geom from a side where nothing else is in the way; read forces."""
+    """Push a small kinematic sphere up to 12 mm into the geom from a side where nothing else is in the way.
+
+    Returns the peak force of each region during the push (a round pad may slip away from the probe).
+    """
     from t2r_toolkit.hands.model import HandModel, hand_mjspec
 
     mj = hand_mjspec(spec, base="floating")  # a welded palm would be static, and static-static pairs never collide
     model0 = mj.compile()
     data0 = mujoco.MjData(model0)
+    rest = HandModel(spec, model0).clip(np.zeros(len(spec.joints)))  # q = 0 may be outside a joint's range
+    HandModel(spec, model0).set_q(data0, rest)
     mujoco.mj_forward(model0, data0)
     gid = model0.geom(geom_name).id
     centre = data0.geom_xpos[gid].copy()
@@ -64,10 +69,15 @@ def _press(spec, geom_name: str) -> np.ndarray:
     body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0, 0])
     model = mj.compile()
     data = mujoco.MjData(model)
+    hand = HandModel(spec, model)
+    hand.set_q(data, rest)
+    data.ctrl[hand.actuator_ids[: hand.dof]] = rest
+    peak = np.zeros(len(hand.region_names))
     for i in range(steps):  # the fingers' position actuators resist the push
         data.mocap_pos[0] = start - d * travel * min(1.0, 2 * i / steps)
         mujoco.mj_step(model, data)
-    return HandModel(spec, model).region_forces(data)
+        peak = np.maximum(peak, hand.region_forces(data))
+    return peak
 
 
 def test_floating_base_moves_the_hand():
@@ -97,3 +107,16 @@ def test_position_actuators_track_within_limits():
     assert np.all(q >= hand.lower - 1e-3) and np.all(q <= hand.upper + 1e-3)
     # self-collisions may stop a finger short; most joints reach their target
     assert np.mean(np.abs(q - target) < 0.05) > 0.8
+
+
+@pytest.mark.parametrize("base", ["fixed", "floating"])
+@pytest.mark.parametrize("name", HANDS)
+def test_no_self_contact_at_rest(name, base):
+    """Overlapping palm and finger-base boxes must not collide, whether the hand is welded or floating."""
+    hand = build_hand(get_plugins().hands.get(name), base=base)
+    data = mujoco.MjData(hand.model)
+    hand.set_q(data, hand.clip(np.zeros(hand.dof)))
+    mujoco.mj_forward(hand.model, data)
+    pairs = [(hand.model.geom(c.geom1).name, hand.model.geom(c.geom2).name) for c in data.contact[:data.ncon]]
+    assert pairs == []
+    assert np.all(hand.region_forces(data) == 0)
