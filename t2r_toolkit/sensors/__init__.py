@@ -1,0 +1,1 @@
+"""Sensor drivers, tactile layouts and binarisation."""

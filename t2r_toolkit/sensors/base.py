@@ -1,0 +1,190 @@
+"""The driver protocol: every sensor source is opened from a URI and yields timestamped frames.
+
+    with open_driver("juqiao:/dev/ttyACM0") as glove:
+        for frame in glove:          # TaxelFrame, ...
+            ...
+        print(glove.stats)
+
+``read(timeout)`` returns the next frame or None on timeout; iteration ends when the
+source ends (end of a file, device gone). Bad input is counted in ``stats`` and
+logged, never raised; frames already received are never lost.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from typing import Any, ClassVar
+
+from t2r_toolkit.errors import T2RError
+from t2r_toolkit.types import DriverStats, Frame
+
+log = logging.getLogger(__name__)
+
+
+class SensorError(T2RError):
+    """A source cannot be opened (no such port, bad URI, unreachable endpoint)."""
+
+
+class DeviceGone(SensorError):
+    """The device disappeared while reading; raised by `read`, ends iteration."""
+
+
+class Driver(ABC):
+    """Base of all sensor drivers. Subclasses set ``scheme`` and ``kind`` and implement the four methods."""
+
+    scheme: ClassVar[str]
+    """URI scheme, e.g. ``juqiao``."""
+    kind: ClassVar[str]
+    """What it measures: ``glove``, ``hand_motion``, ``object_pose``, ``robot_tactile``, ``robot_joints`` or ``demo``."""
+    emulator: ClassVar[str | None] = None
+    """``module:Class`` of the emulator for this device (``t2r sensors emulate``), if any."""
+
+    def __init__(self, target: str, **options: Any):
+        self.target = target
+        self.options = options
+        self.stats = DriverStats()
+        self._last_t: dict[str, float] = {}
+        self._open = False
+
+    @property
+    def uri(self) -> str:
+        return f"{self.scheme}:{self.target}"
+
+    @abstractmethod
+    def _open_device(self) -> None: ...
+
+    @abstractmethod
+    def _close_device(self) -> None: ...
+
+    @abstractmethod
+    def _read(self, timeout: float | None) -> Frame | None:
+        """The next decoded frame, or None on timeout; raise `DeviceGone` or `StopIteration` at the end."""
+
+    def open(self) -> Driver:
+        if not self._open:
+            self._open_device()
+            self._open = True
+        return self
+
+    def close(self) -> None:
+        if self._open:
+            self._open = False
+            self._close_device()
+
+    def __enter__(self) -> Driver:
+        return self.open()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def read(self, timeout: float | None = None) -> Frame | None:
+        """The next frame whose timestamp moves forward; None on timeout."""
+        while True:
+            frame = self._read(timeout)
+            if frame is None:
+                return None
+            if self.accept(frame):
+                self.stats.frames += 1
+                return frame
+
+    def __iter__(self) -> Iterator[Frame]:
+        while True:
+            try:
+                frame = self.read(timeout=None)
+            except StopIteration:
+                return
+            except DeviceGone as exc:
+                self.stats.count(f"device gone: {exc}")
+                log.warning("%s: %s", self.uri, exc)
+                return
+            if frame is not None:
+                yield frame
+
+    def accept(self, frame: Frame, stream: str = "") -> bool:
+        """Drop a frame whose device time does not move forward (counted as duplicate or out of order)."""
+        t = frame.t_device
+        if math.isnan(t):
+            return True
+        last = self._last_t.get(stream)
+        if last is not None and t <= last:
+            self.stats.count("duplicated timestamp" if t == last else "out-of-order timestamp",
+                             "duplicates" if t == last else "out_of_order")
+            return False
+        self._last_t[stream] = t
+        return True
+
+
+def parse_uri(uri: str) -> tuple[str, str]:
+    """``"juqiao:/dev/ttyACM0"`` -> ``("juqiao", "/dev/ttyACM0")``."""
+    scheme, sep, target = uri.partition(":")
+    if not sep or not scheme:
+        raise SensorError(f"source {uri!r} is not a URI; expected SCHEME:TARGET, e.g. juqiao:/dev/ttyACM0")
+    return scheme, target
+
+
+def resolve(factory: Any) -> Any:
+    """Drivers may register lazily as ``"module:Class"`` so that listing them imports nothing heavy."""
+    if isinstance(factory, str):
+        module, _, attr = factory.partition(":")
+        return getattr(importlib.import_module(module), attr)
+    return factory
+
+
+def open_driver(uri: str, **options: Any) -> Driver:
+    """Create (not yet open) the driver for ``uri`` from the registered sensor drivers."""
+    from t2r_toolkit.plugins import get_plugins
+
+    scheme, target = parse_uri(uri)
+    registry = get_plugins()["sensor_drivers"]
+    factory = resolve(registry.get(scheme))
+    return factory(target, **options)
+
+
+class Emulator(ABC):
+    """A software stand-in for a device: streams what the real one would send over the real transport.
+
+    ``start()`` begins streaming in a background thread and returns the address a driver
+    opens (a pseudo-terminal path, ``tcp://127.0.0.1:PORT``, a folder); ``stop()`` ends it.
+    Used by the tests and by ``t2r sensors emulate NAME``.
+    """
+
+    transport: ClassVar[str]
+    """``pty``, ``zmq`` or ``dir``."""
+
+    def __init__(self, *, rate: float | None = None, source: str | None = None, seed: int = 0,
+                 frames: int | None = None, **options: Any):
+        self.rate = rate
+        self.source = source
+        self.seed = seed
+        self.frames = frames
+        self.options = options
+
+    @abstractmethod
+    def start(self) -> str: ...
+
+    @abstractmethod
+    def stop(self) -> None: ...
+
+    def __enter__(self) -> str:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def open_pty() -> tuple[int, int, str]:
+    """A raw pseudo-terminal pair: (master fd the emulator writes to, slave fd, slave path a driver opens).
+
+    The emulator keeps the slave fd open until it stops, so the device node survives
+    between a driver's close and the next open; closing the master makes the "device" vanish.
+    """
+    import os
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    return master, slave, os.ttyname(slave)
