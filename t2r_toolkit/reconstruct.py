@@ -1,0 +1,165 @@
+"""Contact reconstruction: put the retargeted robot hand and the tracked object together in simulation.
+
+Given robot targets over time (any retargeter's joint targets and floating-base targets) and the object's
+tracked pose over time, `Reconstructor` drives the hand with its position actuators and reads each tactile
+region's contact force from the region sensors; a region is in contact at >= 0.5 N (configurable).
+
+Modes (how the object moves):
+- ``tracked``: the object is held on its tracked pose every physics step (kinematic);
+- ``free``: the object moves only by physics from its initial pose (what a robot replay would do);
+- ``guided``: physics until ``guide_after`` [s], then held on its reference (the RL curriculum's mode).
+
+The same `Reconstructor.step` runs offline (``t2r eval``) and per tick in the live loop, so the two agree.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import mujoco
+import numpy as np
+
+from t2r_toolkit.errors import T2RError
+from t2r_toolkit.hands.model import HandModel
+from t2r_toolkit.hands.spec import HandSpec
+from t2r_toolkit.sim import attach_hand, new_scene
+
+Mode = Literal["tracked", "free", "guided"]
+CONTACT_THRESHOLD_N = 0.5
+"""[N] the paper's simulated-contact threshold, for fingertip and palm regions alike."""
+ROBOT_PREFIX = "robot/"
+
+
+@dataclass(frozen=True)
+class ContactState:
+    """The reconstructed contacts of one frame."""
+
+    t: float
+    """[s]"""
+    contact: np.ndarray
+    """(K,) bool, in the hand file's region order."""
+    forces: np.ndarray
+    """(K,) [N] net contact force per region."""
+    object_pose: np.ndarray
+    """(7,) the simulated object pose after the frame."""
+    compute_ms: float
+
+
+@dataclass(frozen=True)
+class Reconstruction:
+    """A whole trajectory: ``c_R (T, K)``, forces, simulated object poses, per-frame timing."""
+
+    t: np.ndarray
+    contact: np.ndarray
+    forces: np.ndarray
+    object_pose: np.ndarray
+    compute_ms: np.ndarray
+    regions: tuple[str, ...]
+    mode: str
+    completion: float | None = None
+    failure: str | None = None
+    details: dict = field(default_factory=dict)
+
+
+class Reconstructor:
+    """One hand + one task scene; `step` advances one frame of targets.
+
+    ``task_instance_builder(scene) -> TaskInstance`` adds the task (table, object) to the scene; the hand is
+    attached at the world origin so that its floating-base joints are its root pose in the world.
+    """
+
+    def __init__(self, spec: HandSpec, build_task, *, mode: Mode = "tracked", threshold: float = CONTACT_THRESHOLD_N,
+                 guide_after: float | None = None, track_task: bool = True):
+        if mode not in ("tracked", "free", "guided"):
+            raise T2RError(f"reconstruction mode {mode!r}: expected tracked, free or guided")
+        if mode == "guided" and guide_after is None:
+            raise T2RError("guided reconstruction needs guide_after [s]")
+        scene = new_scene()
+        self.instance = build_task(scene)
+        attach_hand(scene, spec, prefix=ROBOT_PREFIX, touch=self.instance.object_body)
+        self.model = scene.compile()
+        self.data = mujoco.MjData(self.model)
+        self.hand = HandModel(spec, self.model, prefix=ROBOT_PREFIX)
+        if not self.hand.floating:
+            raise T2RError(f"hand {spec.name!r} was built without a floating base")
+        self.mode, self.threshold, self.guide_after = mode, threshold, guide_after
+        joint = self.model.joint(self.instance.object_joint)
+        self._obj_type = int(self.model.jnt_type[joint.id])
+        self._obj_qadr, self._obj_dadr = int(joint.qposadr[0]), int(joint.dofadr[0])
+        self._obj_body = self.model.body(self.instance.object_body).id
+        self._base_dof = self.model.jnt_dofadr[self.model.joint(ROBOT_PREFIX + "base_x").id]
+        self.tracker = self.instance.tracker(self.model, hands=(ROBOT_PREFIX,)) if track_task else None
+        self.t = 0.0
+
+    def reset(self, q: np.ndarray, q_base: np.ndarray, object_pose: np.ndarray | None = None) -> None:
+        """Start at joint angles ``q (dof,)``, base joints ``q_base (6,)`` and the object at ``object_pose``."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.hand.set_q(self.data, self.hand.clip(q))
+        self.data.qpos[self.hand.base_qpos_adr] = q_base
+        self.data.ctrl[self.hand.actuator_ids] = np.concatenate([self.hand.clip(q), q_base])
+        if object_pose is not None:
+            self._hold(object_pose)
+        mujoco.mj_forward(self.model, self.data)
+        if self.tracker is not None:
+            self.tracker = self.instance.tracker(self.model, hands=(ROBOT_PREFIX,))
+        self.t = 0.0
+
+    def _hold(self, pose: np.ndarray) -> None:
+        """Put the object on ``pose`` (7,) with zero velocity (free joint), or its slide at the projected opening."""
+        if self._obj_type == mujoco.mjtJoint.mjJNT_FREE:
+            self.data.qpos[self._obj_qadr:self._obj_qadr + 7] = pose
+            self.data.qvel[self._obj_dadr:self._obj_dadr + 6] = 0.0
+        else:  # a slide (drawer): the displacement of the tracked body along the joint axis
+            axis = self.data.xaxis[self.model.joint(self.instance.object_joint).id]
+            anchor = self.data.xanchor[self.model.joint(self.instance.object_joint).id]
+            offset = self.data.xpos[self._obj_body] - anchor
+            opening = float(np.dot(np.asarray(pose[:3]) - offset - anchor, axis)) + self.data.qpos[self._obj_qadr]
+            self.data.qpos[self._obj_qadr] = opening
+            self.data.qvel[self._obj_dadr] = 0.0
+
+    def step(self, q_target: np.ndarray, q_base_target: np.ndarray, dt: float,
+             object_pose: np.ndarray | None = None) -> ContactState:
+        """Advance ``dt`` [s] towards the targets; ``object_pose`` (7,) is the tracked (or reference) pose."""
+        start = time.perf_counter()
+        held = self.mode == "tracked" or (self.mode == "guided" and self.t >= self.guide_after)
+        if held and object_pose is None:
+            raise T2RError(f"{self.mode} reconstruction needs the object pose every frame")
+        self.data.ctrl[self.hand.actuator_ids] = np.concatenate([self.hand.clip(q_target), q_base_target])
+        substeps = max(1, round(dt / self.model.opt.timestep))
+        for _ in range(substeps):
+            if held:
+                self._hold(object_pose)
+            mujoco.mj_step(self.model, self.data)
+        if held:
+            self._hold(object_pose)
+            mujoco.mj_fwdPosition(self.model, self.data)
+            mujoco.mj_sensorPos(self.model, self.data)
+        forces = self.hand.region_forces(self.data)
+        self.t += substeps * self.model.opt.timestep
+        if self.tracker is not None:
+            self.tracker.update(self.model, self.data, self.t)
+        pose = np.concatenate([self.data.xpos[self._obj_body], self.data.xquat[self._obj_body]])
+        return ContactState(self.t, forces >= self.threshold, forces, pose, 1000 * (time.perf_counter() - start))
+
+    def run(self, t: np.ndarray, q: np.ndarray, q_base: np.ndarray, object_pose: np.ndarray | None) -> Reconstruction:
+        """A whole trajectory at the timestamps ``t (T,)``: targets ``q (T, dof)``, ``q_base (T, 6)``, poses (T, 7)."""
+        T = len(t)
+        if object_pose is None and self.mode != "free":
+            raise T2RError(f"{self.mode} reconstruction needs object poses")
+        self.reset(q[0], q_base[0], None if object_pose is None else object_pose[0])
+        K = len(self.hand.region_names)
+        contact, forces = np.zeros((T, K), bool), np.zeros((T, K))
+        poses, ms = np.zeros((T, 7)), np.zeros(T)
+        dts = np.diff(t, prepend=t[0])
+        for i in range(T):
+            state = self.step(q[i], q_base[i], float(dts[i]) if i else self.model.opt.timestep,
+                              None if object_pose is None else object_pose[i])
+            contact[i], forces[i], poses[i], ms[i] = state.contact, state.forces, state.object_pose, state.compute_ms
+        completion = failure = None
+        details = {}
+        if self.tracker is not None:
+            completion, failure, details = self.tracker.completion(), self.tracker.failed(), self.tracker.details()
+        return Reconstruction(np.asarray(t, float), contact, forces, poses, ms, tuple(self.hand.region_names),
+                              self.mode, completion, failure, details)
