@@ -119,11 +119,32 @@ class Driver(ABC):
 
 
 def parse_uri(uri: str) -> tuple[str, str]:
-    """``"juqiao:/dev/ttyACM0"`` -> ``("juqiao", "/dev/ttyACM0")``."""
+    """``"juqiao:/dev/ttyACM0"`` -> ``("juqiao", "/dev/ttyACM0")`` (the target keeps any ``?query``)."""
     scheme, sep, target = uri.partition(":")
     if not sep or not scheme:
         raise SensorError(f"source {uri!r} is not a URI; expected SCHEME:TARGET, e.g. juqiao:/dev/ttyACM0")
     return scheme, target
+
+
+def split_query(target: str) -> tuple[str, dict[str, Any]]:
+    """Driver options ride on the URI: ``"/d/ob_in_cam?rate=15&follow=true"`` -> ``("/d/ob_in_cam",
+    {"rate": 15, "follow": True})``. Values are JSON where they parse (numbers, true/false), else strings."""
+    import json
+    from urllib.parse import parse_qsl
+
+    path, sep, query = target.partition("?")
+    options: dict[str, Any] = {}
+    if not sep:
+        return path, options
+    for item in filter(None, query.split("&")):
+        if "=" not in item:
+            raise SensorError(f"option {item!r} in {target!r} is not KEY=VALUE")
+    for key, value in parse_qsl(query, keep_blank_values=True):
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError:
+            options[key] = value
+    return path, options
 
 
 def resolve(factory: Any) -> Any:
@@ -135,13 +156,17 @@ def resolve(factory: Any) -> Any:
 
 
 def open_driver(uri: str, **options: Any) -> Driver:
-    """Create (not yet open) the driver for ``uri`` from the registered sensor drivers."""
+    """Create (not yet open) the driver for ``uri`` from the registered sensor drivers.
+
+    Options come from the URI's query (``fsr:/dev/ttyACM0?channels=4``) and from ``options`` (which win).
+    """
     from t2r_toolkit.plugins import get_plugins
 
     scheme, target = parse_uri(uri)
+    target, query = split_query(target)
     registry = get_plugins()["sensor_drivers"]
     factory = resolve(registry.get(scheme))
-    return factory(target, **options)
+    return factory(target, **{**query, **options})
 
 
 class Emulator(ABC):
@@ -157,17 +182,41 @@ class Emulator(ABC):
 
     def __init__(self, *, rate: float | None = None, source: str | None = None, seed: int = 0,
                  frames: int | None = None, **options: Any):
+        import threading
+
         self.rate = rate
         self.source = source
         self.seed = seed
         self.frames = frames
         self.options = options
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
 
     @abstractmethod
     def start(self) -> str: ...
 
     @abstractmethod
     def stop(self) -> None: ...
+
+    def _start_thread(self, run, *args: Any) -> None:
+        """Stream from ``run(*args)`` in a daemon thread; ``run`` should return once ``self._stop`` is set."""
+        import threading
+
+        self._stop.clear()
+        self._thread = threading.Thread(target=run, args=args, name=type(self).__name__, daemon=True)
+        self._thread.start()
+
+    def _stop_thread(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=timeout)
+            self._thread = None
+
+    def wait(self, timeout: float | None = 10.0) -> bool:
+        """Block until a ``frames=N`` emulator has sent everything, or ``timeout`` [s]; True when done."""
+        if self._thread is not None:
+            self._thread.join(timeout)
+        return self._thread is None or not self._thread.is_alive()
 
     def __enter__(self) -> str:
         return self.start()
