@@ -1,0 +1,145 @@
+"""``t2r demo``: inspect demonstration files (streams, rates, gaps, metadata, contact fractions)."""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import math
+import tempfile
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+
+from t2r_toolkit.cli.output import emit_json, table
+from t2r_toolkit.demo import Demo, read_demo
+
+log = logging.getLogger(__name__)
+
+app = typer.Typer(help="Inspect demonstration files (MCAP).", no_args_is_help=True)
+
+
+@app.callback()
+def _group() -> None:
+    """Inspect demonstration files (MCAP)."""  # a group even while it has one command
+
+GAP_FACTOR = 3.0
+"""A gap is an interval longer than this many median periods."""
+
+
+def _finite(x: float, digits: int = 3) -> float | None:
+    return None if x is None or not math.isfinite(x) else round(float(x), digits)
+
+
+def _load_layout(name: str, demo: Demo, layout_module: Any) -> Any:
+    """The layout named in the metadata: an attachment of that name, a file path, or a registered name."""
+    if name in demo.attachments:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / Path(name).name
+            path.write_bytes(demo.attachments[name])
+            return layout_module.load_layout(path)
+    if Path(name).is_file():
+        return layout_module.load_layout(name)
+    from t2r_toolkit.errors import UnknownNameError
+    from t2r_toolkit.plugins import get_plugins
+
+    try:
+        return get_plugins()["tactile_layouts"].get(name)
+    except UnknownNameError:
+        packaged = Path(layout_module.__file__).parent / "layouts" / f"{Path(name).stem}.toml"
+        if packaged.is_file():
+            return layout_module.load_layout(packaged)
+        raise
+
+
+def _thresholds(layout: Any, taxels: np.ndarray, value: Any, layout_module: Any) -> tuple[Any, str]:
+    if isinstance(value, dict):
+        if {"groups", "regions", "baseline"} & set(value):
+            baseline = value.get("baseline")
+            return layout_module.Thresholds(groups=value.get("groups", {}), regions=value.get("regions", {}),
+                                            baseline=None if baseline is None else np.asarray(baseline)), "metadata"
+        return layout_module.Thresholds(groups=value), "metadata"
+    try:
+        return layout_module.recording_thresholds(layout, taxels), "calibrated from the recording's unloaded stretch"
+    except ValueError as exc:
+        return layout_module.Thresholds.defaults(layout), f"layout defaults ({exc})"
+
+
+def contact_fractions(demo: Demo, topic: str = "/human/taxels") -> tuple[dict[str, float] | None, str]:
+    """(region -> fraction of frames in contact, note); None with the reason when it cannot be computed."""
+    name = demo.metadata.get("layout")
+    if not name:
+        return None, "no tactile layout named in the metadata"
+    if topic not in demo or len(demo[topic]) == 0:
+        return None, f"no {topic} stream"
+    try:
+        layout_module = importlib.import_module("t2r_toolkit.sensors.layout")
+    except ImportError as exc:
+        return None, f"t2r_toolkit.sensors.layout is not available ({exc}); no contact fractions"
+    taxels = demo[topic].data
+    try:
+        layout = _load_layout(str(name), demo, layout_module)
+        thresholds, source = _thresholds(layout, taxels, demo.metadata.get("tactile_thresholds"), layout_module)
+        contact = layout_module.binarize(layout, taxels, thresholds)
+    except Exception as exc:  # noqa: BLE001 - reported in the output, not fatal: the rest of the info stands
+        return None, f"layout {name!r}: cannot compute contact fractions: {exc}"
+    fractions = {r: float(f) for r, f in zip(layout.region_names, np.asarray(contact).mean(axis=0))}
+    return fractions, f"layout {layout.name}, thresholds: {source}"
+
+
+def describe(demo: Demo) -> dict[str, Any]:
+    """Everything ``t2r demo info`` shows, as JSON-ready values."""
+    streams = {}
+    for topic, s in demo.streams.items():
+        gaps = demo.gaps(topic, GAP_FACTOR) if len(s) > 1 else np.zeros((0, 2))
+        streams[topic] = {
+            "messages": len(s),
+            "rate_hz": _finite(demo.rate(topic), 2) if len(s) > 1 else None,
+            "dtype": s.data.dtype.str,
+            "shape": list(s.data.shape[1:]),
+            "start_s": _finite(float(np.min(s.t)) - demo.t0) if len(s) else None,
+            "gaps": len(gaps),
+            "longest_gap_s": _finite(float(np.max(gaps[:, 1] - gaps[:, 0]))) if len(gaps) else None,
+            "device_clock": bool(np.isfinite(s.t_device).any()),
+        }
+    fractions, note = contact_fractions(demo)
+    return {
+        "file": str(demo.path),
+        "complete": demo.complete,
+        "duration_s": _finite(demo.duration),
+        "messages": sum(len(s) for s in demo.streams.values()),
+        "streams": streams,
+        "metadata_keys": sorted(demo.metadata),
+        "attachments": {name: len(data) for name, data in demo.attachments.items()},
+        "contact_fractions": fractions,
+        "contact_note": note,
+    }
+
+
+@app.command("info")
+def info(file: Annotated[Path, typer.Argument(help="A demonstration file (.mcap).")],
+         as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False) -> None:
+    """Streams (messages, rate, gaps), duration, metadata keys, attachments and human contact fractions."""
+    d = describe(read_demo(file))
+    if as_json:
+        emit_json(d)
+        return
+    state = "complete" if d["complete"] else "INCOMPLETE (no footer; read up to the last complete chunk)"
+    typer.echo(f"{d['file']}: {state}")
+    typer.echo(f"duration {d['duration_s']} s, {len(d['streams'])} streams, {d['messages']} messages")
+    rows = [(topic, s["messages"], "-" if s["rate_hz"] is None else f"{s['rate_hz']:.2f}", s["dtype"],
+             "x".join(map(str, s["shape"])) or "-", s["gaps"],
+             "-" if s["longest_gap_s"] is None else f"{s['longest_gap_s']:.3f}")
+            for topic, s in d["streams"].items()]
+    typer.echo(table(["STREAM", "MESSAGES", "RATE_HZ", "DTYPE", "SHAPE", "GAPS", "LONGEST_GAP_S"], rows,
+                     right=(1, 2, 5, 6)))
+    typer.echo(f"metadata: {', '.join(d['metadata_keys']) or '(none)'}")
+    attachments = ", ".join(f"{n} ({size} B)" for n, size in d["attachments"].items())
+    typer.echo(f"attachments: {attachments or '(none)'}")
+    if d["contact_fractions"] is None:
+        typer.echo(f"contacts: {d['contact_note']}")
+    else:
+        typer.echo(f"contacts ({d['contact_note']}):")
+        typer.echo(table(["REGION", "IN_CONTACT"], [(r, f"{100 * f:.1f}%") for r, f in d["contact_fractions"].items()],
+                         right=(1,)))

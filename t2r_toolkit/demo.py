@@ -1,0 +1,663 @@
+"""The demonstration: one MCAP file of timestamped streams, its in-memory model, and resampling.
+
+    with DemoWriter("grasp.mcap", metadata={"task": "pick", "object": "mug"}) as out:
+        out.write_frame(hand_frame)                     # -> /human/wrist, /human/keypoints
+        out.write("/robot/contacts", contacts, t_host=t)
+    demo = read_demo("grasp.mcap")                      # also reads a file cut short by a crash
+    demo["/human/wrist"].data                           # (N, 7) [x y z qw qx qy qz], metres
+    grid = demo.resample(30.0)                          # every stream on one 30 Hz clock
+
+Encoding ``t2r.array/v1`` (see ``docs/file-format.md``): every message is a 16-byte header,
+``t_device`` and ``t_host`` as little-endian float64 seconds, followed by the raw little-endian
+bytes of one C-ordered array whose dtype and shape are fixed per channel and written in the
+channel metadata (``dtype``, ``shape``). MCAP ``log_time`` is the host time [ns], ``publish_time``
+the device time [ns] (the host time when the device sends none).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import struct
+import threading
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Self
+
+import numpy as np
+
+from t2r_toolkit.errors import T2RError
+from t2r_toolkit.types import ChannelsFrame, Frame, HandMotionFrame, JointsFrame, ObjectPoseFrame, TaxelFrame
+
+log = logging.getLogger(__name__)
+
+ENCODING = "t2r.array/v1"
+"""MCAP message (and schema) encoding of every channel the toolkit writes."""
+PROFILE = "t2r"
+METADATA_RECORD = "t2r.demo"
+"""Name of the MCAP metadata records holding the demo's metadata, one JSON value per key."""
+HEADER = struct.Struct("<dd")
+"""Per-message header: t_device [s] (NaN when none), t_host [s]."""
+INTERPOLATIONS = ("se3", "so3", "linear", "hold")
+
+
+class DemoError(T2RError):
+    """A demonstration file cannot be written or read (not MCAP, wrong shape, closed writer)."""
+
+
+@dataclass(frozen=True)
+class StreamSpec:
+    """What a topic holds: per-message dtype and shape, and how `Demo.resample` treats it."""
+
+    dtype: str
+    shape: tuple[int, ...] | None
+    """Per-message shape; None = taken from the first message."""
+    interp: str
+    """``se3`` (7-vector pose), ``so3`` (wxyz quaternion), ``linear`` or ``hold`` (zero-order)."""
+
+
+# The toolkit's topics. Others are open: `DemoWriter.write` creates any topic on first use.
+TOPICS: dict[str, StreamSpec] = {
+    "/human/wrist": StreamSpec("<f8", (7,), "se3"),
+    "/human/keypoints": StreamSpec("<f8", (21, 3), "linear"),
+    "/human/ergonomics": StreamSpec("<f8", (20,), "linear"),
+    "/human/taxels": StreamSpec("|u1", (256,), "hold"),
+    "/human/imu": StreamSpec("<f8", (4,), "so3"),
+    "/object/pose": StreamSpec("<f8", (7,), "se3"),
+    "/robot/joints": StreamSpec("<f8", None, "linear"),
+    "/robot/joint_velocity": StreamSpec("<f8", None, "linear"),
+    "/robot/joint_effort": StreamSpec("<f8", None, "linear"),
+    "/robot/tactile": StreamSpec("<f8", None, "linear"),
+    "/robot/targets": StreamSpec("<f8", None, "linear"),
+    "/robot/contacts": StreamSpec("|b1", None, "hold"),
+}
+
+# frame type -> (field, topic) in write order; the first field is the frame's primary stream.
+FRAME_FIELDS: dict[type, tuple[tuple[str, str], ...]] = {
+    HandMotionFrame: (("wrist", "/human/wrist"), ("keypoints", "/human/keypoints"), ("ergonomics", "/human/ergonomics")),
+    TaxelFrame: (("taxels", "/human/taxels"), ("imu_wxyz", "/human/imu")),
+    ObjectPoseFrame: (("pose", "/object/pose"),),
+    JointsFrame: (("position", "/robot/joints"), ("velocity", "/robot/joint_velocity"), ("effort", "/robot/joint_effort")),
+    ChannelsFrame: (("channels", "/robot/tactile"),),
+}
+# frame type -> its attribute that is constant per channel (stored in channel metadata)
+FRAME_CONSTANT = {HandMotionFrame: "side", TaxelFrame: "sensor_type", ObjectPoseFrame: "object_id"}
+
+
+def _spec_for(topic: str, array: np.ndarray, interp: str | None) -> StreamSpec:
+    known = TOPICS.get(topic)
+    if known is not None:
+        return replace(known, shape=known.shape or array.shape, interp=interp or known.interp)
+    dtype = array.dtype.newbyteorder("<") if array.dtype.byteorder == ">" else array.dtype
+    if interp is None:
+        interp = "linear" if dtype.kind in "fc" else "hold"
+    return StreamSpec(dtype.str, array.shape, interp)
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (Path, os.PathLike)):
+        return os.fspath(value)
+    raise TypeError(f"metadata value of type {type(value).__name__} is not JSON-serialisable")
+
+
+def _media_type(name: str) -> str:
+    suffix = Path(name).suffix.lower()
+    return {".toml": "application/toml", ".json": "application/json", ".txt": "text/plain",
+            ".xml": "application/xml", ".npy": "application/x-npy"}.get(suffix, "application/octet-stream")
+
+
+@dataclass
+class _Channel:
+    id: int
+    topic: str
+    dtype: np.dtype
+    shape: tuple[int, ...]
+    sequence: int = 0
+
+
+class DemoWriter:
+    """Writes a demonstration MCAP file, chunk by chunk, so that a crash loses at most the open chunk.
+
+    ``metadata`` (task, object, hand, layout, operator, calibration such as ``T_world_cam`` and
+    tactile thresholds; JSON-serialisable values, numpy arrays allowed) and ``attachments``
+    (name -> bytes: hand/layout spec files, calibration files) are written first. A chunk is
+    closed and flushed to the OS when it spans ``chunk_seconds`` of host time (data or wall
+    clock) or holds ``chunk_bytes``; ``fsync=True`` also survives power loss.
+    Thread-safe; `close` may be called from a signal handler (see `close`).
+    """
+
+    def __init__(self, path: str | os.PathLike, *, metadata: Mapping[str, Any] | None = None,
+                 attachments: Mapping[str, bytes] | None = None, chunk_seconds: float = 0.25,
+                 chunk_bytes: int = 512 * 1024, compression: str = "zstd", fsync: bool = False):
+        from mcap.writer import CompressionType, Writer
+
+        try:
+            kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
+        except KeyError:
+            raise DemoError(f"unknown compression {compression!r}; expected zstd, lz4 or none") from None
+        self.path = Path(path)
+        self.chunk_seconds = float(chunk_seconds)
+        self.chunk_bytes = int(chunk_bytes)
+        self.fsync = fsync
+        try:
+            self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        except OSError as exc:
+            raise DemoError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
+        # chunk boundaries are ours (whole frames, time-based): the library's size trigger never fires
+        self._mcap = Writer(self._file, chunk_size=1 << 62, compression=kind)
+        self._mcap.start(profile=PROFILE, library="t2r-toolkit (mcap-python)")
+        self._channels: dict[str, _Channel] = {}
+        self._topic_of: dict[tuple, str] = {}
+        self._lock = threading.Lock()
+        self._owner: int | None = None
+        self._close_pending = False
+        self._closed = False
+        self._chunk_bytes = 0
+        self._chunk_t0: float | None = None
+        self._chunk_wall0 = time.monotonic()
+        self.messages = 0
+        self._mcap.add_metadata("t2r.format", {"encoding": ENCODING, "version": "1"})
+        try:
+            if metadata:
+                self.add_metadata(dict(metadata))
+            for name, data in (attachments or {}).items():
+                self.add_attachment(name, data)
+        except BaseException:
+            self._file.close()
+            raise
+        self._mcap.flush()
+
+    # -- context and closing ----------------------------------------------------------------------
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written so far per topic."""
+        return {topic: ch.sequence for topic, ch in list(self._channels.items())}  # a snapshot: writers may add topics
+
+    def close(self) -> None:
+        """Finish the file (last chunk, summary, index, footer) and close it; idempotent.
+
+        Safe from a signal handler: if the signal interrupted a `write` in this same thread, the
+        close is deferred to the end of that write instead of corrupting it; a write in another
+        thread is waited for.
+        """
+        if self._closed:
+            return
+        if self._owner == threading.get_ident():
+            self._close_pending = True
+            return
+        if not self._lock.acquire(timeout=5.0):  # interrupted between acquire and owner assignment
+            self._close_pending = True
+            return
+        self._owner = threading.get_ident()
+        try:
+            self._finish()
+        finally:
+            self._owner = None
+            self._lock.release()
+
+    def _finish(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._mcap.finish()
+        self._file.flush()
+        if self.fsync:
+            os.fsync(self._file.fileno())
+        self._file.close()
+        log.info("%s: %d messages in %d streams", self.path, self.messages, len(self._channels))
+
+    def _enter(self) -> None:
+        self._lock.acquire()
+        self._owner = threading.get_ident()
+        if self._closed:
+            self._exit()
+            raise DemoError(f"{self.path}: the demo writer is closed")
+
+    def _exit(self) -> None:
+        try:
+            if self._close_pending and not self._closed:
+                self._finish()
+        finally:
+            self._owner = None
+            self._lock.release()
+
+    # -- metadata and attachments ----------------------------------------------------------------
+    def add_metadata(self, values: Mapping[str, Any]) -> None:
+        """Add metadata keys (later records override earlier keys on reading)."""
+        try:
+            record = {str(k): json.dumps(v, default=_json_default) for k, v in values.items()}
+        except TypeError as exc:
+            raise DemoError(f"{self.path}: metadata: {exc}") from None
+        self._enter()
+        try:
+            self._end_chunk()
+            self._mcap.add_metadata(METADATA_RECORD, record)
+            self._mcap.flush()
+        finally:
+            self._exit()
+
+    def add_attachment(self, name: str, data: bytes, media_type: str | None = None) -> None:
+        now = time.time_ns()
+        self._enter()
+        try:
+            self._end_chunk()
+            self._mcap.add_attachment(now, now, name, media_type or _media_type(name), bytes(data))
+            self._mcap.flush()
+        finally:
+            self._exit()
+
+    # -- messages --------------------------------------------------------------------------------
+    def write(self, stream: str, data: Any, t_device: float = math.nan, t_host: float | None = None, *,
+              interp: str | None = None) -> None:
+        """Append one message to topic ``stream`` (created on first use with this dtype and shape).
+
+        ``data`` is array-like, or a single-array frame (its array and clocks are used);
+        ``interp`` overrides how `Demo.resample` treats a new topic (default: float -> linear, else hold).
+        """
+        if isinstance(data, Frame):
+            fields = FRAME_FIELDS.get(type(data))
+            if fields is None or type(data) is HandMotionFrame:
+                raise DemoError(f"write({stream!r}, {type(data).__name__}): use write_frame for multi-array frames")
+            t_device, t_host, data = data.t_device, data.t_host, getattr(data, fields[0][0])
+        t_host = time.time() if t_host is None else float(t_host)
+        self._enter()
+        try:
+            self._add(stream, np.asarray(data), float(t_device), t_host, interp, {})
+            self._maybe_end_chunk(t_host)
+        finally:
+            self._exit()
+
+    def write_frame(self, frame: Frame, *, source: str = "") -> None:
+        """Write a `types.py` frame to its topics (a HandMotionFrame -> /human/wrist + /human/keypoints, ...).
+
+        Frames of another ``source`` (or side, sensor type, object id) than the first writer of a
+        topic go to ``TOPIC/1``, ``TOPIC/2``, ... so that two gloves never share a channel.
+        """
+        fields = FRAME_FIELDS.get(type(frame))
+        if fields is None:
+            raise DemoError(f"no topics for frame type {type(frame).__name__}; use write(stream, array, ...)")
+        const_name = FRAME_CONSTANT.get(type(frame))
+        const = getattr(frame, const_name) if const_name else None
+        self._enter()
+        try:
+            suffix = self._suffix(type(frame), source, const)
+            extra = {"frame": type(frame).__name__, "group": type(frame).__name__ + suffix, "source": source}
+            if const_name:
+                extra[const_name] = str(const)
+            for name, topic in fields:
+                value = getattr(frame, name)
+                if value is not None:
+                    self._add(topic + suffix, np.asarray(value), frame.t_device, frame.t_host, None,
+                              dict(extra, field=name), base=topic)
+            self._maybe_end_chunk(frame.t_host)
+        finally:
+            self._exit()
+
+    def flush(self) -> None:
+        """Close the open chunk now and hand it to the OS."""
+        self._enter()
+        try:
+            self._end_chunk()
+        finally:
+            self._exit()
+
+    def poll(self) -> None:
+        """Close the open chunk if it has been open for ``chunk_seconds`` of wall time (call when idle)."""
+        if self._chunk_bytes and time.monotonic() - self._chunk_wall0 >= self.chunk_seconds:
+            self.flush()
+
+    def _suffix(self, kind: type, source: str, const: Any) -> str:
+        key = (kind, source, const)
+        if key not in self._topic_of:
+            taken = sum(1 for k in self._topic_of if k[0] is kind)
+            self._topic_of[key] = f"/{taken}" if taken else ""
+        return self._topic_of[key]
+
+    def _add(self, topic: str, array: np.ndarray, t_device: float, t_host: float, interp: str | None,
+             extra: dict[str, str], base: str | None = None) -> None:
+        channel = self._channels.get(topic)
+        if channel is None:
+            channel = self._register(topic, array, interp, extra, base or topic)
+        if array.shape != channel.shape:
+            raise DemoError(f"{topic}: message of shape {array.shape}, the stream holds {channel.shape}")
+        payload = HEADER.pack(t_device, t_host) + array.astype(channel.dtype, copy=False).tobytes()
+        host_ns = max(0, int(t_host * 1e9))
+        device_ns = int(t_device * 1e9) if math.isfinite(t_device) and t_device >= 0 else host_ns
+        self._mcap.add_message(channel.id, log_time=host_ns, data=payload, publish_time=device_ns,
+                               sequence=channel.sequence)
+        channel.sequence += 1
+        self.messages += 1
+        self._chunk_bytes += len(payload) + 31
+        if self._chunk_t0 is None:
+            self._chunk_t0 = t_host
+
+    def _register(self, topic: str, array: np.ndarray, interp: str | None, extra: dict[str, str],
+                  base: str) -> _Channel:
+        spec = _spec_for(base, array, interp)
+        if spec.interp not in INTERPOLATIONS:
+            raise DemoError(f"{topic}: unknown interpolation {spec.interp!r}; expected {', '.join(INTERPOLATIONS)}")
+        dtype = np.dtype(spec.dtype)
+        schema = json.dumps({"dtype": dtype.str, "shape": list(spec.shape), "header": "<dd t_device t_host [s]"})
+        schema_id = self._mcap.register_schema(name=ENCODING, encoding=ENCODING, data=schema.encode())
+        meta = {"dtype": dtype.str, "shape": json.dumps(list(spec.shape)), "interp": spec.interp, **extra}
+        cid = self._mcap.register_channel(topic=topic, message_encoding=ENCODING, schema_id=schema_id, metadata=meta)
+        channel = _Channel(cid, topic, dtype, tuple(spec.shape))
+        self._channels[topic] = channel
+        return channel
+
+    def _maybe_end_chunk(self, t_host: float) -> None:
+        if (self._chunk_bytes >= self.chunk_bytes
+                or t_host - (self._chunk_t0 if self._chunk_t0 is not None else t_host) >= self.chunk_seconds
+                or time.monotonic() - self._chunk_wall0 >= self.chunk_seconds):
+            self._end_chunk()
+
+    def _end_chunk(self) -> None:
+        if self._chunk_bytes:
+            self._mcap.flush()
+            if self.fsync:
+                os.fsync(self._file.fileno())
+        self._chunk_bytes = 0
+        self._chunk_t0 = None
+        self._chunk_wall0 = time.monotonic()
+
+
+# ------------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Stream:
+    """One topic of a demo: N messages with their clocks."""
+
+    topic: str
+    t: np.ndarray
+    """(N,) float64 [s], the best clock: the device clock moved onto the host epoch, else the host clock."""
+    t_host: np.ndarray
+    """(N,) float64 [s], host receive time."""
+    t_device: np.ndarray
+    """(N,) float64 [s], device time; NaN where the device sends none."""
+    data: np.ndarray
+    """(N, ...) in the channel's dtype."""
+    meta: dict[str, str] = field(default_factory=dict)
+    """Channel metadata: dtype, shape, interp, and frame/field/group/source/side/... for frame topics."""
+    valid: np.ndarray | None = None
+    """(N,) bool after `Demo.resample`: False outside the stream's recorded span; None = all valid."""
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def interp(self) -> str:
+        return self.meta.get("interp", "linear" if self.data.dtype.kind in "fc" else "hold")
+
+
+def best_clock(t_device: np.ndarray, t_host: np.ndarray) -> np.ndarray:
+    """(N,) [s]: the device clock shifted onto the host epoch by the smallest ``t_host - t_device``.
+
+    The least-delayed sample fixes the offset (transport only ever adds latency), so the result
+    keeps the device's spacing on the host's timeline; samples without device time keep t_host.
+    """
+    has = np.isfinite(t_device)
+    if not has.any():
+        return t_host.copy()
+    offset = np.min(t_host[has] - t_device[has])
+    return np.where(has, t_device + offset, t_host)
+
+
+@dataclass(frozen=True, eq=False)
+class Demo:
+    """A demonstration in memory: streams by topic, metadata (JSON values) and attachments (bytes)."""
+
+    streams: dict[str, Stream]
+    metadata: dict[str, Any] = field(default_factory=dict)
+    attachments: dict[str, bytes] = field(default_factory=dict)
+    path: Path | None = None
+    complete: bool = True
+    """False when the file had no footer (crash) and was read up to its last complete chunk."""
+
+    def __getitem__(self, topic: str) -> Stream:
+        try:
+            return self.streams[topic]
+        except KeyError:
+            raise DemoError(f"{self.path or 'demo'}: no stream {topic!r}; streams: "
+                            f"{', '.join(self.streams) or '(none)'}") from None
+
+    def __contains__(self, topic: str) -> bool:
+        return topic in self.streams
+
+    @property
+    def topics(self) -> list[str]:
+        return list(self.streams)
+
+    @property
+    def t0(self) -> float:
+        """Earliest sample time over all streams [s] (NaN when empty)."""
+        starts = [float(np.min(s.t)) for s in self.streams.values() if len(s)]
+        return min(starts) if starts else math.nan
+
+    @property
+    def t1(self) -> float:
+        ends = [float(np.max(s.t)) for s in self.streams.values() if len(s)]
+        return max(ends) if ends else math.nan
+
+    @property
+    def duration(self) -> float:
+        """Span from the first to the last sample of any stream [s]; 0 when empty."""
+        return 0.0 if not self.streams else self.t1 - self.t0
+
+    def rate(self, stream: str) -> float:
+        """Median message rate of ``stream`` [Hz] (NaN with fewer than two messages)."""
+        dt = np.diff(np.sort(self[stream].t))
+        dt = dt[dt > 0]
+        return float(1.0 / np.median(dt)) if len(dt) else math.nan
+
+    def gaps(self, stream: str, factor: float = 3.0) -> np.ndarray:
+        """(K, 2) [s]: start and end of every interval longer than ``factor`` median periods."""
+        t = np.sort(self[stream].t)
+        dt = np.diff(t)
+        if len(dt) == 0:
+            return np.zeros((0, 2))
+        idx = np.nonzero(dt > factor * np.median(dt))[0]
+        return np.stack([t[idx], t[idx + 1]], axis=1)
+
+    def resample(self, rate_hz: float, *, t0: float | None = None, t1: float | None = None) -> Demo:
+        """Every stream on one clock ``t0 + k / rate_hz`` up to ``t1``, with ``valid`` masks.
+
+        Defaults: the span common to all streams, so nothing is outside any stream. Poses (se3)
+        are interpolated with linear position and slerp on the quaternion (sign-continuous), so3
+        quaternions by slerp, floats linearly, integer/bool streams (taxels, contacts) by zero-order
+        hold of the previous sample. Nothing is extrapolated: outside a stream's own first..last
+        sample, float values are NaN, integer/bool values 0, and ``valid`` is False.
+        """
+        if rate_hz <= 0:
+            raise DemoError(f"resample rate must be positive, got {rate_hz}")
+        spans = [(float(np.min(s.t)), float(np.max(s.t))) for s in self.streams.values() if len(s)]
+        if not spans:
+            return self
+        t0 = max(a for a, _ in spans) if t0 is None else float(t0)
+        t1 = min(b for _, b in spans) if t1 is None else float(t1)
+        n = math.floor((t1 - t0) * rate_hz + 1e-9) + 1 if t1 >= t0 else 0
+        grid = t0 + np.arange(n) / rate_hz
+        streams = {topic: _resample_stream(s, grid) for topic, s in self.streams.items() if len(s)}
+        return replace(self, streams=streams, metadata={**self.metadata, "resampled_hz": rate_hz})
+
+
+def _resample_stream(s: Stream, grid: np.ndarray) -> Stream:
+    order = np.argsort(s.t, kind="stable")
+    t, data = s.t[order], s.data[order]
+    valid = (grid >= t[0]) & (grid <= t[-1])
+    if s.interp == "hold" or len(t) == 1:
+        idx = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)
+        out = data[idx].copy()
+    else:
+        i = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 2)
+        dt = t[i + 1] - t[i]
+        alpha = np.where(dt > 0, (grid - t[i]) / np.where(dt > 0, dt, 1.0), 0.0)
+        flat = data.reshape(len(t), -1).astype(np.float64)
+        if s.interp == "se3":
+            quats = _continuous(flat[:, 3:7])
+            pos = flat[i, :3] + alpha[:, None] * (flat[i + 1, :3] - flat[i, :3])
+            out = np.concatenate([pos, slerp(quats[i], quats[i + 1], alpha)], axis=1)
+        elif s.interp == "so3":
+            quats = _continuous(flat)
+            out = slerp(quats[i], quats[i + 1], alpha)
+        else:
+            out = flat[i] + alpha[:, None] * (flat[i + 1] - flat[i])
+        out = out.reshape((len(grid),) + data.shape[1:])
+    if s.data.dtype.kind in "fc":
+        out = out.astype(s.data.dtype, copy=False)
+        out[~valid] = np.nan
+    else:
+        out[~valid] = 0
+    nan = np.full(len(grid), np.nan)
+    return Stream(s.topic, grid.copy(), grid.copy(), nan, out, dict(s.meta), valid)
+
+
+def _continuous(q: np.ndarray) -> np.ndarray:
+    """(N, 4) quaternions with signs flipped so that consecutive ones have a non-negative dot product."""
+    dots = np.sum(q[1:] * q[:-1], axis=1)
+    signs = np.concatenate([[1.0], np.cumprod(np.where(dots < 0, -1.0, 1.0))])
+    return q * signs[:, None]
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """(M, 4) unit quaternions between ``q0`` and ``q1`` (M, 4) at fractions ``alpha`` (M,), shortest arc."""
+    q0 = q0 / np.linalg.norm(q0, axis=-1, keepdims=True)
+    q1 = q1 / np.linalg.norm(q1, axis=-1, keepdims=True)
+    dot = np.sum(q0 * q1, axis=-1)
+    q1 = np.where(dot[:, None] < 0, -q1, q1)
+    dot = np.clip(np.abs(dot), -1.0, 1.0)
+    theta = np.arccos(dot)
+    sin = np.sin(theta)
+    small = sin < 1e-9
+    w0 = np.where(small, 1.0 - alpha, np.sin((1.0 - alpha) * theta) / np.where(small, 1.0, sin))
+    w1 = np.where(small, alpha, np.sin(alpha * theta) / np.where(small, 1.0, sin))
+    out = w0[:, None] * q0 + w1[:, None] * q1
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+# ------------------------------------------------------------------------------------------------
+class _ExactReader:
+    """A file whose reads return exactly the bytes asked for or raise: a short read means truncation."""
+
+    def __init__(self, f: Any):
+        self._f = f
+        self.pos = 0
+
+    def read(self, n: int = -1) -> bytes:
+        from mcap.exceptions import EndOfFile
+
+        data = self._f.read(n)
+        if n is not None and n >= 0 and len(data) != n:
+            raise EndOfFile()
+        self.pos += len(data)
+        return data
+
+
+def read_demo(path: str | os.PathLike) -> Demo:
+    """Read a demonstration file; a file cut short by a crash is read up to its last complete chunk.
+
+    Reads sequentially (no summary or index needed), stops at the first incomplete or corrupt
+    record and logs a warning with how much was recovered. Not an MCAP file -> `DemoError`.
+    """
+    from mcap.exceptions import EndOfFile, InvalidMagic
+    from mcap.records import Attachment, Channel, Footer, Message, Metadata
+    from mcap.stream_reader import StreamReader
+
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        f = open(path, "rb")  # noqa: SIM115
+    except OSError as exc:
+        raise DemoError(f"{path}: cannot open: {exc.strerror or exc}") from None
+    channels: dict[int, Channel] = {}
+    payloads: dict[int, list[bytes]] = {}
+    meta_records: list[Metadata] = []
+    attachments: dict[str, bytes] = {}
+    complete = False
+    good_pos, problem = 0, ""
+    with f:
+        raw = _ExactReader(f)
+        reader = StreamReader(raw, validate_crcs=True)
+        try:
+            for record in reader.records:
+                if isinstance(record, Message):
+                    payloads.setdefault(record.channel_id, []).append(record.data)
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Metadata):
+                    meta_records.append(record)
+                elif isinstance(record, Attachment):
+                    attachments[record.name] = bytes(record.data)
+                elif isinstance(record, Footer):
+                    complete = True
+                good_pos = raw.pos
+        except InvalidMagic:
+            raise DemoError(f"{path}: not an MCAP file (bad magic bytes)") from None
+        except Exception as exc:  # noqa: BLE001 - whatever a cut or corrupt record raises (EOF, CRC, zstd, struct)
+            if good_pos == 0:
+                raise DemoError(f"{path}: not an MCAP file ({type(exc).__name__})") from None
+            problem = "ends early" if isinstance(exc, (EndOfFile, struct.error)) else f"corrupt record: {exc}"
+    streams, skipped = _decode_streams(channels, payloads, path)
+    metadata = _decode_metadata(meta_records)
+    demo = Demo(streams, metadata, attachments, path, complete)
+    if not complete:
+        n = sum(len(s) for s in streams.values())
+        log.warning("%s: incomplete file (%s, no footer): recovered %d messages in %d streams, %.2f s, "
+                    "up to byte %d of %d; the rest is lost", path, problem or "no footer", n, len(streams),
+                    demo.duration, good_pos, size)
+    if skipped:
+        log.warning("%s: skipped %d messages of the wrong size", path, skipped)
+    return demo
+
+
+def _decode_streams(channels: dict, payloads: dict, path: Path) -> tuple[dict[str, Stream], int]:
+    streams: dict[str, Stream] = {}
+    skipped = 0
+    for cid, channel in channels.items():
+        if channel.message_encoding != ENCODING:
+            log.warning("%s: skipping topic %s in encoding %r", path, channel.topic, channel.message_encoding)
+            continue
+        meta = dict(channel.metadata)
+        dtype = np.dtype(meta["dtype"])
+        shape = tuple(json.loads(meta["shape"]))
+        size = HEADER.size + dtype.itemsize * int(np.prod(shape, dtype=np.int64))
+        chunks = payloads.get(cid, [])
+        good = [p for p in chunks if len(p) == size]
+        skipped += len(chunks) - len(good)
+        record = np.dtype([("t_device", "<f8"), ("t_host", "<f8"), ("data", dtype, shape)])
+        table = np.frombuffer(b"".join(good), dtype=record)
+        t_device = table["t_device"].copy()
+        t_host = table["t_host"].copy()
+        streams[channel.topic] = Stream(channel.topic, best_clock(t_device, t_host), t_host, t_device,
+                                        np.ascontiguousarray(table["data"]), meta)
+    return streams, skipped
+
+
+def _decode_metadata(records: list) -> dict[str, Any]:
+    metadata: dict[str, Any] = {}
+    for record in records:
+        if record.name == METADATA_RECORD:
+            for key, text in record.metadata.items():
+                try:
+                    metadata[key] = json.loads(text)
+                except json.JSONDecodeError:
+                    metadata[key] = text
+        else:
+            metadata.setdefault(record.name, {}).update(record.metadata)
+    return metadata
