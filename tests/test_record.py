@@ -152,13 +152,13 @@ def test_info_text_and_json(tmp_path):
     assert d["contact_fractions"]["T1"] == 0.5 and d["contact_fractions"]["P4"] == 0.0
 
 
-def test_info_says_when_the_layout_module_is_missing(tmp_path, monkeypatch):
+def test_info_reports_an_unknown_layout_and_still_shows_the_rest(tmp_path):
     path = tmp_path / "d.mcap"
-    _taxel_demo(path, {"layout": "juqiao_right"})
-    monkeypatch.setitem(sys.modules, "t2r_toolkit.sensors.layout", None)  # import raises ImportError
+    _taxel_demo(path, {"layout": "juqiao_middle"})
     result = CliRunner().invoke(demo_app, ["info", str(path)])
     assert result.exit_code == 0
-    assert "contacts: t2r_toolkit.sensors.layout is not available" in result.output
+    assert "contacts: layout 'juqiao_middle': cannot compute contact fractions" in result.output
+    assert "/human/taxels" in result.output
 
 
 def test_info_without_a_layout_and_on_a_bad_file(tmp_path):

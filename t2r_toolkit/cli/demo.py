@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import importlib
 import logging
 import math
-import tempfile
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -14,6 +12,7 @@ import typer
 
 from t2r_toolkit.cli.output import emit_json, table
 from t2r_toolkit.demo import Demo, read_demo
+from t2r_toolkit.touch import human_touch
 
 log = logging.getLogger(__name__)
 
@@ -32,60 +31,18 @@ def _finite(x: float, digits: int = 3) -> float | None:
     return None if x is None or not math.isfinite(x) else round(float(x), digits)
 
 
-def _load_layout(name: str, demo: Demo, layout_module: Any) -> Any:
-    """The layout named in the metadata: an attachment of that name, a file path, or a registered name."""
-    if name in demo.attachments:
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / Path(name).name
-            path.write_bytes(demo.attachments[name])
-            return layout_module.load_layout(path)
-    if Path(name).is_file():
-        return layout_module.load_layout(name)
-    from t2r_toolkit.errors import UnknownNameError
-    from t2r_toolkit.plugins import get_plugins
-
-    try:
-        return get_plugins()["tactile_layouts"].get(name)
-    except UnknownNameError:
-        packaged = Path(layout_module.__file__).parent / "layouts" / f"{Path(name).stem}.toml"
-        if packaged.is_file():
-            return layout_module.load_layout(packaged)
-        raise
-
-
-def _thresholds(layout: Any, taxels: np.ndarray, value: Any, layout_module: Any) -> tuple[Any, str]:
-    if isinstance(value, dict):
-        if {"groups", "regions", "baseline"} & set(value):
-            baseline = value.get("baseline")
-            return layout_module.Thresholds(groups=value.get("groups", {}), regions=value.get("regions", {}),
-                                            baseline=None if baseline is None else np.asarray(baseline)), "metadata"
-        return layout_module.Thresholds(groups=value), "metadata"
-    try:
-        return layout_module.recording_thresholds(layout, taxels), "calibrated from the recording's unloaded stretch"
-    except ValueError as exc:
-        return layout_module.Thresholds.defaults(layout), f"layout defaults ({exc})"
-
-
 def contact_fractions(demo: Demo, topic: str = "/human/taxels") -> tuple[dict[str, float] | None, str]:
     """(region -> fraction of frames in contact, note); None with the reason when it cannot be computed."""
-    name = demo.metadata.get("layout")
-    if not name:
+    if not demo.metadata.get("layout"):
         return None, "no tactile layout named in the metadata"
     if topic not in demo or len(demo[topic]) == 0:
         return None, f"no {topic} stream"
     try:
-        layout_module = importlib.import_module("t2r_toolkit.sensors.layout")
-    except ImportError as exc:
-        return None, f"t2r_toolkit.sensors.layout is not available ({exc}); no contact fractions"
-    taxels = demo[topic].data
-    try:
-        layout = _load_layout(str(name), demo, layout_module)
-        thresholds, source = _thresholds(layout, taxels, demo.metadata.get("tactile_thresholds"), layout_module)
-        contact = layout_module.binarize(layout, taxels, thresholds)
+        touch = human_touch(demo, topic)
     except Exception as exc:  # noqa: BLE001 - reported in the output, not fatal: the rest of the info stands
-        return None, f"layout {name!r}: cannot compute contact fractions: {exc}"
-    fractions = {r: float(f) for r, f in zip(layout.region_names, np.asarray(contact).mean(axis=0))}
-    return fractions, f"layout {layout.name}, thresholds: {source}"
+        return None, f"layout {demo.metadata['layout']!r}: cannot compute contact fractions: {exc}"
+    fractions = {r: float(f) for r, f in zip(touch.layout.region_names, touch.contact.mean(axis=0))}
+    return fractions, f"layout {touch.layout.name}, thresholds: {touch.source}"
 
 
 def describe(demo: Demo) -> dict[str, Any]:
