@@ -22,13 +22,14 @@ app = typer.Typer(
 
 
 def _mount() -> None:
-    from t2r_toolkit.cli import demo, hands, plugins, record, sensors
+    from t2r_toolkit.cli import demo, hands, plugins, record, sensors, tasks
 
     app.command("plugins")(plugins.plugins)
     app.add_typer(hands.app, name="hands")
     sensors.app.command("record")(record.record)
     app.add_typer(sensors.app, name="sensors")
     app.add_typer(demo.app, name="demo")
+    app.add_typer(tasks.app, name="tasks")
 
 
 @app.callback()
