@@ -125,6 +125,9 @@ def test_installing_the_allegro_plugin_adds_the_hand_and_uninstalling_removes_it
     was_installed = _installed("t2r-allegro")
     try:
         subprocess.run([*pip, "uninstall", "-y", "t2r-allegro"], check=True, capture_output=True)
+        if _installed("t2r-allegro"):
+            pytest.skip("t2r-allegro is also installed outside this environment (e.g. a venv over system "
+                        "site-packages), so uninstalling it here cannot make it disappear")
         uninstalled = _hands_listed()
         subprocess.run(install, check=True, capture_output=True)
         installed = _hands_listed()
