@@ -22,7 +22,7 @@ app = typer.Typer(
 
 
 def _mount() -> None:
-    from t2r_toolkit.cli import demo, hands, plugins, record, sensors, tasks
+    from t2r_toolkit.cli import demo, hands, plugins, record, retarget, sensors, tasks
 
     app.command("plugins")(plugins.plugins)
     app.add_typer(hands.app, name="hands")
@@ -30,6 +30,7 @@ def _mount() -> None:
     app.add_typer(sensors.app, name="sensors")
     app.add_typer(demo.app, name="demo")
     app.add_typer(tasks.app, name="tasks")
+    app.command("retarget")(retarget.retarget)
 
 
 @app.callback()

@@ -148,7 +148,7 @@ class Retarget(StrictModel):
     scale: PositiveFloat = 1.0
     """Human keypoint vectors are multiplied by this before becoming robot targets."""
     lowpass_cutoff_hz: PositiveFloat | None = 8.0
-    """First-order low-pass on the joint targets; none disables it."""
+    """First-order low-pass [Hz] on the keypoint and wrist targets before IK; none disables it."""
     posture_cost: NonNegFloat = 1e-3
 
 
