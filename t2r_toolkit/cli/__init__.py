@@ -22,7 +22,7 @@ app = typer.Typer(
 
 
 def _mount() -> None:
-    from t2r_toolkit.cli import demo, hands, plugins, record, retarget, sensors, tasks
+    from t2r_toolkit.cli import demo, evaluation, hands, plugins, record, retarget, sensors, tasks
 
     app.command("plugins")(plugins.plugins)
     app.add_typer(hands.app, name="hands")
@@ -31,6 +31,7 @@ def _mount() -> None:
     app.add_typer(demo.app, name="demo")
     app.add_typer(tasks.app, name="tasks")
     app.command("retarget")(retarget.retarget)
+    app.command("eval")(evaluation.eval_command)
 
 
 @app.callback()

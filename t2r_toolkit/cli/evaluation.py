@@ -1,0 +1,77 @@
+"""``t2r eval``: the paper's metrics for demonstrations retargeted onto a hand."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from t2r_toolkit.cli.output import table
+
+
+def _fmt(x, digits: int = 1) -> str:
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}f}"
+
+
+def eval_command(
+    demos: Annotated[list[Path], typer.Argument(help="Demonstration files (.mcap).")],
+    hand: Annotated[str, typer.Option("--hand", help="Hand name or alias.")] = "leap",
+    retargeter: Annotated[str, typer.Option("--retargeter", help="Registered retargeter.")] = "kinematic",
+    mode: Annotated[str, typer.Option("--mode", help="tracked (object on its tracked pose) or free (physics).")]
+    = "tracked",
+    rate: Annotated[float, typer.Option("--rate", min=1.0, help="Evaluation rate [Hz].")] = 30.0,
+    threshold: Annotated[float, typer.Option("--threshold", min=0.0, help="Region contact threshold [N].")] = 0.5,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+    out: Annotated[Path | None, typer.Option("--out", help="Folder for metrics.json (and plots).")] = None,
+    plot: Annotated[bool, typer.Option("--plot", help="Write a contact-timeline PNG per demonstration.")] = False,
+) -> None:
+    """Retarget, reconstruct the robot's contacts and score them: preference alignment (vs the human's touch),
+    tactile fidelity (vs a real robot's, when recorded), completion and object error (free mode)."""
+    from t2r_toolkit.errors import T2RError
+    from t2r_toolkit.evaluate import evaluate_demo, summary_rows
+    from t2r_toolkit.plugins import get_plugins
+
+    if mode not in ("tracked", "free"):
+        raise T2RError(f"--mode {mode!r}: expected tracked or free")
+    if plot and out is None:
+        raise T2RError("--plot needs --out DIR to write the PNGs into")
+    spec = get_plugins().hands.get(hand)
+    results = []
+    for i, path in enumerate(demos, 1):
+        if not path.is_file():
+            raise T2RError(f"{path}: no such demonstration file")
+        print(f"[{i}/{len(demos)}] {path.name}", file=sys.stderr, flush=True)
+        results.append(evaluate_demo(path, spec, retargeter=retargeter, mode=mode, rate_hz=rate, threshold=threshold))
+    rows = summary_rows(results)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps({"hand": spec.name, "mode": mode, "retargeter": retargeter,
+                                                      "rows": rows}, indent=2))
+        if plot:
+            from t2r_toolkit.plots import contact_timeline_png
+
+            for r in results:
+                contact_timeline_png(out / f"{r.name}_contacts.png", r.t, r.regions, human=r.human, robot=r.robot,
+                                     real=r.real, title=f"{r.name} on {r.hand} ({r.mode})")
+    if as_json:
+        typer.echo(json.dumps(rows, indent=2))
+        return
+    typer.echo(f"Preference alignment on {spec.name} ({retargeter}, {mode}): reconstructed vs human touch")
+    typer.echo(table(["DEMO", "FRAMES", "F1 %", "ONSET ms", "FPR %", "PREC %", "REC %", "COMPL %", "OBJ ERR %"],
+                     [(r["demo"], r["frames"], _fmt(r["preference"]["f1_pct"]), _fmt(r["preference"]["onset_ms"], 0),
+                       _fmt(r["preference"]["fpr_pct"]), _fmt(r["preference"]["precision_pct"]),
+                       _fmt(r["preference"]["recall_pct"]), _fmt(r["completion_pct"]), _fmt(r["object_error_pct"]))
+                      for r in rows], right=tuple(range(1, 9))))
+    fidelity = [r for r in rows if r["fidelity"] is not None]
+    if fidelity:
+        typer.echo("\nTactile fidelity: reconstructed vs the real robot's touch")
+        typer.echo(table(["DEMO", "F1 %", "ONSET ms", "FPR %"],
+                         [(r["demo"], _fmt(r["fidelity"]["f1_pct"]), _fmt(r["fidelity"]["onset_ms"], 0),
+                           _fmt(r["fidelity"]["fpr_pct"])) for r in fidelity], right=(1, 2, 3)))
+    last = rows[-1]
+    typer.echo(f"\nretarget {last['retarget_ms']:.2f} ms/frame, reconstruct {last['reconstruct_ms']:.2f} ms/frame "
+               f"(medians)")
