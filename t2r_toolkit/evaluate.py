@@ -139,7 +139,8 @@ def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = 
 
         ref = teacher_reference(teacher, raw, spec, t=t, rate_hz=rate_hz)
     poses = demo["/object/pose"].data[valid].astype(float)
-    rec = Reconstructor(spec, _scene_builder(raw), mode=mode, threshold=threshold)
+    # the task metric means nothing while the object follows its tracked pose: track it only in free mode
+    rec = Reconstructor(spec, _scene_builder(raw), mode=mode, threshold=threshold, track_task=mode != "tracked")
     out: Reconstruction = rec.run(t - t[0], ref.q, ref.q_base, poses)
     # binarise at the glove's own rate (its thresholds are calibrated over frames of that rate), then hold
     touch = human_touch(raw)
