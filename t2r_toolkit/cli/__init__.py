@@ -22,12 +22,13 @@ app = typer.Typer(
 
 
 def _mount() -> None:
-    from t2r_toolkit.cli import demo, evaluation, hands, plugins, record, retarget, sensors, tasks
+    from t2r_toolkit.cli import demo, evaluation, hands, plugins, record, retarget, sensors, synth, tasks
 
     app.command("plugins")(plugins.plugins)
     app.add_typer(hands.app, name="hands")
     sensors.app.command("record")(record.record)
     app.add_typer(sensors.app, name="sensors")
+    demo.app.command("synth")(synth.synth)
     app.add_typer(demo.app, name="demo")
     app.add_typer(tasks.app, name="tasks")
     app.command("retarget")(retarget.retarget)

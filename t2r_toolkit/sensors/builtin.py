@@ -15,6 +15,7 @@ DRIVERS = {
     "pose": "t2r_toolkit.sensors.pose:PoseStreamDriver",
     "pose-dir": "t2r_toolkit.sensors.pose:PoseDirDriver",
     "replay": "t2r_toolkit.sensors.replay:ReplayDriver",
+    "synthetic": "t2r_toolkit.synth.driver:SyntheticDriver",
 }
 
 LAYOUTS = ("juqiao_right.toml", "juqiao_left.toml")
