@@ -22,7 +22,7 @@ app = typer.Typer(
 
 
 def _mount() -> None:
-    from t2r_toolkit.cli import demo, evaluation, hands, plugins, record, retarget, sensors, synth, tasks
+    from t2r_toolkit.cli import collect, demo, evaluation, hands, plugins, record, retarget, sensors, synth, tasks
 
     app.command("plugins")(plugins.plugins)
     app.add_typer(hands.app, name="hands")
@@ -33,6 +33,7 @@ def _mount() -> None:
     app.add_typer(tasks.app, name="tasks")
     app.command("retarget")(retarget.retarget)
     app.command("eval")(evaluation.eval_command)
+    app.command("collect")(collect.collect)
 
 
 @app.callback()

@@ -1,0 +1,264 @@
+"""The live loop's rate and per-stage latency, headless and with the viewer serving a connected browser.
+
+Configurations, each over one synthetic pick streamed in real time (the synthetic demonstrator's driver; the tests'
+scripted pick replayed when no synthetic pick can be made):
+
+- ``leap``: LEAP alone at 60 Hz (goal: >= 60 Hz, compute p95 <= 15 ms);
+- ``three``: three hands side by side at 60 Hz (allegro_right when registered, else LEAPs; goal: >= 30 Hz);
+
+each headless (the baseline: the loop alone) and with `CollectView` on a viser server with headless Chromium
+connected and rendering on the same cores. Reported per run: loop rate [Hz] (ticks per second from the first tick
+to the last), late (skipped) ticks, p50/p95 [ms] of every stage (read, retarget, sim, record, compute = their sum
+per tick, compute_cpu = the tick thread's CPU time for them, viewer = one viewer update), viewer updates per
+second, the cores used during the run (this process, the browser's processes, every other process on the machine)
+and the load average before it. Other work on the same cores shows in the wall-time latencies; compute_cpu is what
+the loop itself costs whatever the load.
+
+    python benchmarks/bench_collect.py [--repeats 3] [--out benchmarks/results/collect.json]
+                                       [--screenshot docs/img/collect_pick.png]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import signal
+import subprocess
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from t2r_toolkit.collect import STAGES, CollectOptions, Collector
+from t2r_toolkit.collect_view import CollectView
+from t2r_toolkit.plugins import get_plugins
+from t2r_toolkit.viewer import serve
+
+CHROMIUM = Path("/usr/bin/chromium")
+GOALS = {"leap": {"rate_hz": 60.0, "compute_p95_ms": 15.0}, "three": {"rate_hz": 30.0, "compute_p95_ms": 15.0}}
+"""The issue's goals on a 2-core machine: loop rate [Hz] and compute latency p95 [ms]."""
+
+
+CANDIDATES = ("synthetic:pick?object=cylinder&style=power&seed=0", "synthetic:pick?object=cylinder&style=tripod&seed=0",
+              "synthetic:pick?seed=0")
+"""Synthetic picks to stream, richest contacts first (the first the demonstrator completes is used)."""
+
+
+def pick_source(folder: Path) -> tuple[str, str]:
+    """(URI, what it is) of a synthetic pick: the first of `CANDIDATES` the demonstrator completes."""
+    from t2r_toolkit.sensors.base import open_driver
+
+    if "synthetic" in get_plugins()["sensor_drivers"].names():
+        for uri in CANDIDATES:
+            driver = open_driver(uri)
+            try:
+                driver.open()
+            except Exception as exc:  # noqa: BLE001 - the scripted human could not do this one: the next
+                print(f"{uri}: {exc}")
+                continue
+            driver.close()
+            return uri, f"{uri}, streamed in real time by the synthetic demonstrator's driver"
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from test_collect import scripted_pick
+
+    path = scripted_pick(folder / "scripted_pick.mcap", seconds=8.0)
+    return f"replay:{path}", "the tests' scripted pick (no synthetic pick available), replayed in real time"
+
+
+def start_chromium(url: str, profile: str, size=(1280, 720)) -> subprocess.Popen:
+    return subprocess.Popen(
+        [str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
+         f"--window-size={size[0]},{size[1]}", url], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True)
+
+
+def group_cpu_s(pgid: int) -> float:
+    """CPU seconds (user + system) used so far by the processes of process group ``pgid`` (from /proc)."""
+    total = 0
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid:
+            total += int(fields[11]) + int(fields[12])
+    return total / os.sysconf("SC_CLK_TCK")
+
+
+def busy_cores() -> tuple[float, float]:
+    """(busy, total) CPU time of the whole machine so far [s] (from /proc/stat)."""
+    with open("/proc/stat") as f:
+        fields = [float(x) for x in f.readline().split()[1:]]
+    idle = fields[3] + fields[4]
+    tick = os.sysconf("SC_CLK_TCK")
+    return (sum(fields) - idle) / tick, sum(fields) / tick
+
+
+def percentiles(values: list[float]) -> dict[str, float | None]:
+    a = np.asarray(values, float)
+    if not len(a):
+        return {"p50": None, "p95": None, "n": 0}
+    return {"p50": round(float(np.percentile(a, 50)), 3), "p95": round(float(np.percentile(a, 95)), 3), "n": len(a)}
+
+
+def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: float,
+        screenshot: Path | None = None, screenshot_at: float = 5.0) -> dict:
+    load = os.getloadavg()[0]
+    opt = CollectOptions(hands=hands, sources=(source,), out=out, episodes=1, rate_hz=rate, keep_timings=True)
+    server = proc = None
+    views: list[CollectView] = []
+    try:
+        if viewer:
+            server = serve(port=0)
+            collector = Collector(opt, viewer_factory=lambda c: views.append(CollectView(server, c)) or views[-1])
+            profile = tempfile.mkdtemp(prefix="chromium-")
+            proc = start_chromium(f"http://127.0.0.1:{server.get_port()}", profile)
+            deadline = time.monotonic() + 60
+            while not server.get_clients() and time.monotonic() < deadline:
+                time.sleep(0.1)
+            client = next(iter(server.get_clients().values()))
+            client.get_render(90, 160, timeout=120.0)  # the page has drawn its first frame: rendering from now on
+        else:
+            collector = Collector(opt)
+        shot: dict = {}
+        shooter = None
+        if screenshot is not None:
+            shooter = threading.Thread(target=_screenshot, args=(collector, views, client, screenshot, screenshot_at,
+                                                                shot), daemon=True)
+            shooter.start()
+        t0, cpu0, (busy0, _) = time.monotonic(), time.process_time(), busy_cores()
+        browser0 = group_cpu_s(proc.pid) if proc is not None else 0.0
+        collector.run()
+        wall = time.monotonic() - t0
+        loop_cores = (time.process_time() - cpu0) / wall
+        browser_cores = (group_cpu_s(proc.pid) - browser0) / wall if proc is not None else 0.0
+        machine = (busy_cores()[0] - busy0) / wall
+        cores = {"loop_process": round(loop_cores, 2), "browser": round(browser_cores, 2) if proc else None,
+                 "other_processes": round(max(0.0, machine - loop_cores - browser_cores), 2)}
+        if shooter is not None:
+            shooter.join(60.0)
+    finally:
+        if proc is not None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+        if server is not None:
+            server.stop()
+    timings = collector.timings.all
+    ticks = collector.tick_count
+    result = {
+        "hands": [h.label for h in collector.hands], "viewer": viewer, "target_hz": rate,
+        "rate_hz": round((ticks - 1) / (collector.last_tick - collector.first_tick), 2), "ticks": ticks,
+        "wall_s": round(wall, 2), "late_ticks": collector.late_ticks,
+        "latency_ms": {s: percentiles(timings[s]) for s in STAGES},
+        "viewer_updates_per_s": round(views[0].updates / wall, 1) if views else None,
+        "cpu_cores_used": cores,
+        "load_average_before": round(load, 2),
+        "episode": collector.summaries[0].as_dict() if collector.summaries else None,
+    }
+    if shot:
+        result["screenshot"] = shot
+    return result
+
+
+def _screenshot(collector, views, client, path: Path, at: float, info: dict) -> None:
+    """A render of the live page ``at`` seconds into the episode, from a camera behind and above the columns."""
+    try:
+        _render(collector, views, client, path, at, info)
+    except Exception as exc:  # noqa: BLE001 - reported in the JSON, the timing run goes on
+        info["error"] = f"{type(exc).__name__}: {exc}"
+        print(f"screenshot failed: {info['error']}")
+
+
+def _render(collector, views, client, path: Path, at: float, info: dict) -> None:
+    """Wait until the robot touches the object where the human does (or ``at`` seconds), then render the page
+    as the user sees it (the viewer's initial camera)."""
+    from PIL import Image
+
+    deadline = time.monotonic() + at
+    while time.monotonic() < deadline:
+        state = collector.snapshot()
+        if state is not None and any((hv.contact & hv.human).any() for hv in state.hands if hv.human is not None):
+            break
+        time.sleep(0.05)
+    state = collector.snapshot()
+    time.sleep(0.3)  # the viewer has sent this state
+    img = client.get_render(720, 1280, timeout=60.0)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(img).save(path)
+    info.update({"path": str(path), "episode": state.episode if state else None,
+                 "contacts": {hv.label: hv.contact.astype(int).tolist() for hv in (state.hands if state else ())},
+                 "human": None if state is None or state.human_touch is None else state.human_touch.astype(int).tolist()})
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "collect.json")
+    parser.add_argument("--rate", type=float, default=60.0)
+    parser.add_argument("--screenshot", type=Path, default=None,
+                        help="PNG of the viewer (human, LEAP, the second hand) during one more, untimed pick")
+    parser.add_argument("--only", choices=("leap", "three"), default=None)
+    parser.add_argument("--repeats", type=int, default=3, help="runs per configuration (the machine is shared)")
+    args = parser.parse_args()
+    names = get_plugins().hands.names()
+    second = "allegro_right" if "allegro_right" in names else "leap"
+    configs = {"leap": ("leap",), "three": ("leap", second, "leap")}
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        source, what = pick_source(folder)
+        runs = []
+        for name, hands in configs.items():
+            if args.only and name != args.only:
+                continue
+            for viewer in (False, True):
+                if viewer and not CHROMIUM.exists():
+                    continue
+                for repeat in range(args.repeats):
+                    r = run(hands, source, folder / f"{name}_{int(viewer)}_{repeat}", viewer=viewer, rate=args.rate)
+                    r["config"], r["repeat"] = name, repeat
+                    runs.append(r)
+                    lat = r["latency_ms"]
+                    print(f"{name:5s} viewer={viewer!s:5s} {r['rate_hz']:6.1f} Hz  late {r['late_ticks']:4d}  "
+                          + "  ".join(f"{s} {lat[s]['p50']}/{lat[s]['p95']}" for s in STAGES if lat[s]["n"])
+                          + f"  cores {r['cpu_cores_used']}  load {r['load_average_before']}", flush=True)
+        shot = None
+        if args.screenshot is not None and CHROMIUM.exists():  # the cross-hand view, not timed
+            shot = run(("leap", second), source, folder / "screenshot", viewer=True, rate=args.rate,
+                       screenshot=args.screenshot).get("screenshot")
+            print(f"screenshot: {shot}")
+    summary = {}
+    for name in configs:
+        for viewer in (False, True):
+            mine = [r for r in runs if r["config"] == name and r["viewer"] == viewer]
+            if not mine:
+                continue
+            med = {k: float(np.median([get(r) for r in mine])) for k, get in (
+                ("rate_hz", lambda r: r["rate_hz"]), ("compute_p95_ms", lambda r: r["latency_ms"]["compute"]["p95"]),
+                ("compute_cpu_p95_ms", lambda r: r["latency_ms"]["compute_cpu"]["p95"]),
+                ("load_average", lambda r: r["load_average_before"]))}
+            goal = GOALS[name]
+            med["goals"] = {**goal, "rate_met": med["rate_hz"] >= 0.98 * goal["rate_hz"],
+                            "compute_p95_met": med["compute_p95_ms"] <= goal["compute_p95_ms"]}
+            summary[f"{name}{'+viewer' if viewer else ''}"] = med
+    result = {
+        "benchmark": "collect", "source": what, "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
+                                                            "platform": platform.platform()},
+        "browser": "headless Chromium (software rendering), 1280x720, on the same cores" if CHROMIUM.exists() else None,
+        "median_over_repeats": summary,
+        "runs": runs,
+        "screenshot": shot,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

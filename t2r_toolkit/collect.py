@@ -1,0 +1,1007 @@
+"""The live collection loop behind ``t2r collect``: sources -> retargeter -> simulated hand + tracked object ->
+region contacts -> viewer and recording, every tick (paper §III-C, "Closed-loop demonstration collection").
+
+    collector = Collector(CollectOptions(hands=("leap",), sources=("synthetic:pick",), duration=5, episodes=1))
+    summaries = collector.run()          # blocks until --episodes are kept, the sources end or stop() is called
+
+Threads, so that nothing slow stalls the tick:
+
+- one per source: ``driver.read`` into a latest-value slot per stream (hand motion, glove, object pose) and, while
+  an episode records, into the recorder's queue (every frame, not only the newest);
+- the tick (the caller of `Collector.run`), at a fixed rate (60 Hz by default): take the newest frames, retarget
+  each hand, step each hand's `Reconstructor` (tracked mode) with the object pose held at the tick time, publish a
+  `LiveState` snapshot and queue the tick's records;
+- the recorder: writes the queue into the episode's MCAP (`DemoWriter`), so a slow disk delays only the file;
+- the viewer (`t2r_toolkit.collect_view`), at its own rate from the newest snapshot: a slow browser gets fewer
+  frames, the tick never waits for it.
+
+Per tick the episode file gets ``/collect/tick`` ``[index, t, dt]`` (t, dt [s]), ``/collect/object_pose`` (7,) (the
+pose the simulations held), ``/human/contacts`` (9,) bool (the live binarised touch, T1..P4) and per hand
+``/robot/<hand>/targets`` ``[q (dof), q_base (6)]``, ``/robot/<hand>/contacts`` (K,) bool and
+``/robot/<hand>/forces`` (K,) [N]. Every hand's simulation is reset onto the episode's first tick targets, so an
+offline `Reconstructor` fed the recorded targets, poses and dt reproduces the recorded contacts exactly.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from t2r_toolkit.demo import DemoWriter
+from t2r_toolkit.errors import T2RError
+from t2r_toolkit.hands.spec import HUMAN_REGIONS, HandSpec
+from t2r_toolkit.reconstruct import ContactState, Reconstructor
+from t2r_toolkit.sensors.base import DeviceGone, Driver, open_driver, parse_uri, split_query
+from t2r_toolkit.types import Frame, HandMotionFrame, ObjectPoseFrame, TaxelFrame
+
+log = logging.getLogger(__name__)
+
+DEFAULT_SOURCE = "synthetic:pick"
+DEFAULT_RATE_HZ = 60.0
+STAGES = ("read", "retarget", "sim", "record", "compute", "compute_cpu", "viewer")
+"""Latency stages [ms]: compute = read + retarget + sim + record of one tick (wall time), compute_cpu = the CPU
+time the tick thread spent on them (what the loop costs, without waiting for a core or the GIL), viewer = one
+viewer update."""
+KINDS = {HandMotionFrame: "hand", TaxelFrame: "glove", ObjectPoseFrame: "object"}
+PERIOD_FRAMES = 10
+"""Frames before a stream's period is trusted for staleness ..."""
+UNKNOWN_PERIOD_STALE_S = 0.5
+"""... until then a stream is stale after this long without a frame [s]."""
+
+
+@dataclass(frozen=True)
+class CollectOptions:
+    """What `Collector` runs. Times in seconds, rates in Hz."""
+
+    hands: tuple[str, ...] = ("leap",)
+    sources: tuple[str | Driver, ...] = (DEFAULT_SOURCE,)
+    """Driver URIs (or opened-or-not `Driver` objects); ``replay:`` sources are restamped to the live clock."""
+    retargeter: str = "kinematic"
+    task: str | None = None
+    """The task scene (table, object); default: the one the sources' metadata names."""
+    object: str | None = None
+    seed: int | None = None
+    layout: str | None = None
+    """The glove's tactile layout; default: the sources' metadata, else ``juqiao_<side>``."""
+    out: Path = Path("demos")
+    episodes: int | None = None
+    """Stop after this many kept episodes (None: until stopped or the sources end)."""
+    duration: float | None = None
+    """Each episode stops (and is kept) after this long; None: until stopped."""
+    auto_start: bool = True
+    """Start an episode at once (and the next one after each --duration); False: wait for `request("start")`."""
+    rate_hz: float = DEFAULT_RATE_HZ
+    viewer_hz: float = 30.0
+    stale_factor: float = 5.0
+    """A stream is stale after ``stale_factor`` of its periods without a frame ..."""
+    stale_min_s: float = 0.25
+    """... and never sooner than this [s]: a busy machine delays a thread by 0.1 s now and then."""
+    startup_s: float = 3.0
+    """A source that delivered nothing this long after the start is stale."""
+    pose_delay_s: float = 0.0
+    """Show the object where it was this long ago, interpolated between tracker samples; 0 holds the newest."""
+    keep_timings: bool = False
+    """Keep every tick's latencies (for benchmarks); otherwise only a window for the percentiles."""
+    switch_interval_s: float | None = 0.0005
+    """Python's thread switch interval while the loop runs (default 5 ms): MuJoCo releases the GIL in every
+    physics step, and taking it back from the viewer thread may otherwise cost up to 5 ms per step. None keeps it."""
+
+
+# -- sources ----------------------------------------------------------------------------------------------
+@dataclass
+class StreamState:
+    """One frame kind of one source, as the tick sees it (arrival times on `time.monotonic`)."""
+
+    name: str
+    frame: Frame | None = None
+    arrival: float = math.nan
+    frames: int = 0
+    """Frames so far (also the key that tells a new frame from the last one)."""
+    intervals: deque = field(default_factory=lambda: deque(maxlen=50))
+    stale: bool = False
+    stale_events: int = 0
+    stale_since: float = math.nan
+    period: float = math.nan
+    """Median of the recent intervals between arrivals [s] (NaN before two frames)."""
+
+
+class Source:
+    """A driver read in its own thread into latest-value slots, one `StreamState` per frame kind."""
+
+    def __init__(self, driver: Driver, uri: str, on_frame: Callable[[Frame, str], None]):
+        self.driver, self.uri, self._on_frame = driver, uri, on_frame
+        self.streams: dict[str, StreamState] = {}
+        self.poses: deque = deque(maxlen=8)
+        """Recent ``(arrival, (7,) pose)`` of the object-pose stream."""
+        self.ended: str | None = None
+        self.silent = False
+        """No frame at all since the start (reported once as stale)."""
+        self.lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"collect {uri}", daemon=True)
+
+    @property
+    def metadata(self) -> Mapping[str, Any]:
+        """What the source knows about the scene (task, object, seed, layout, thresholds), if anything."""
+        meta = getattr(self.driver, "metadata", None)
+        if not isinstance(meta, Mapping):
+            meta = getattr(getattr(self.driver, "demo", None), "metadata", None)
+        return meta if isinstance(meta, Mapping) else {}
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def request_stop(self) -> None:
+        """Ask the thread to end after its current read (at most 0.1 s)."""
+        self._stop.set()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        self._thread.join(timeout)
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                try:
+                    frame = self.driver.read(timeout=0.1)
+                except StopIteration:
+                    self.ended = "ended"
+                    return
+                except DeviceGone as exc:
+                    self.driver.stats.count(f"device gone: {exc}")
+                    self.ended = f"device gone: {exc}"
+                    return
+                except Exception as exc:  # noqa: BLE001 - a driver bug must not stop the other sources
+                    self.driver.stats.count(f"driver error: {type(exc).__name__}: {exc}")
+                    self.ended = f"driver error: {type(exc).__name__}: {exc}"
+                    return
+                if frame is not None:
+                    self._take(frame, time.monotonic())
+        finally:
+            if self.ended:
+                (log.info if self.ended == "ended" else log.warning)("%s: %s", self.uri, self.ended)
+            try:
+                self.driver.close()
+            except Exception as exc:  # noqa: BLE001 - closing must not hide the data already read
+                log.warning("%s: close failed: %s", self.uri, exc)
+
+    def _take(self, frame: Frame, arrival: float) -> None:
+        kind = KINDS.get(type(frame), type(frame).__name__)
+        with self.lock:
+            s = self.streams.get(kind)
+            if s is None:
+                s = self.streams[kind] = StreamState(kind)
+            if s.frames:
+                s.intervals.append(arrival - s.arrival)
+                ordered = sorted(s.intervals)
+                s.period = ordered[len(ordered) // 2]
+            s.frame, s.arrival = frame, arrival
+            s.frames += 1
+            if isinstance(frame, ObjectPoseFrame) and np.all(np.isfinite(frame.pose)):
+                self.poses.append((arrival, np.asarray(frame.pose, float)))
+        self._on_frame(frame, self.uri)
+
+    def latest(self, kind: str) -> tuple[Frame | None, int, float]:
+        """The newest frame of ``kind``, its sequence number and arrival time."""
+        with self.lock:
+            s = self.streams.get(kind)
+            return (None, 0, math.nan) if s is None else (s.frame, s.frames, s.arrival)
+
+
+def _pose_at(samples: Sequence[tuple[float, np.ndarray]], t: float) -> np.ndarray:
+    """The pose at ``t``: interpolated between the samples around it (slerp), held after the newest."""
+    from t2r_toolkit.demo import slerp
+
+    if t >= samples[-1][0] or len(samples) == 1:
+        return samples[-1][1].copy()
+    if t <= samples[0][0]:
+        return samples[0][1].copy()
+    for (t0, p0), (t1, p1) in zip(samples, list(samples)[1:]):
+        if t0 <= t <= t1:
+            a = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
+            out = np.empty(7)
+            out[:3] = p0[:3] + a * (p1[:3] - p0[:3])
+            out[3:] = slerp(p0[None, 3:], p1[None, 3:], np.array([a]))[0]
+            return out
+    return samples[-1][1].copy()
+
+
+# -- human touch ------------------------------------------------------------------------------------------
+class LiveTouch:
+    """The glove's binary touch per human region (T1..P4), with thresholds from the source or calibrated live on
+    the first ``layout.calibration.window_frames`` frames (the glove unloaded at the start, as the paper does)."""
+
+    def __init__(self, layout, thresholds=None):
+        self.layout = layout
+        self.thresholds = thresholds
+        self.source = "metadata" if thresholds is not None else "calibrating"
+        self._frames: list[np.ndarray] = []
+        self.need = int(layout.calibration.window_frames)
+
+    def update(self, taxels: np.ndarray) -> np.ndarray:
+        from t2r_toolkit.sensors.layout import binarize, calibrate_thresholds
+
+        if self.thresholds is None:
+            self._frames.append(np.asarray(taxels))
+            if len(self._frames) < self.need:
+                return np.zeros(len(HUMAN_REGIONS), bool)
+            self.thresholds = calibrate_thresholds(self.layout, np.stack(self._frames))
+            self.source, self._frames = "calibrated live", []
+        return binarize(self.layout, np.asarray(taxels)[None], self.thresholds)[0]
+
+    def metadata(self) -> dict | None:
+        th = self.thresholds
+        if th is None:
+            return None
+        return {"groups": dict(th.groups), "regions": dict(th.regions),
+                "baseline": None if th.baseline is None else th.baseline.tolist()}
+
+
+# -- hands ------------------------------------------------------------------------------------------------
+class HandSim:
+    """One target hand: its retargeter and its own simulation of the task scene (tracked object)."""
+
+    def __init__(self, label: str, spec: HandSpec, retargeter, build_task: Callable):
+        self.label, self.spec, self.retargeter = label, spec, retargeter
+        self.rec = Reconstructor(spec, build_task, mode="tracked")
+        self.human_index = np.array([HUMAN_REGIONS.index(r.human) for r in spec.tactile_regions.values()])
+        self.regions = tuple(spec.tactile_regions)
+        self.target = None
+        self.state: ContactState | None = None
+        self.errors: dict[str, int] = {}
+
+    def push(self, frame: HandMotionFrame) -> None:
+        from t2r_toolkit.keypoint_checks import KeypointError
+
+        try:
+            target = self.retargeter.push(frame)
+        except KeypointError as exc:  # a systematic input mistake: shown and counted, the last target held
+            reason = str(exc)
+            if reason not in self.errors:
+                log.warning("%s: %s", self.label, reason)
+            self.errors[reason] = self.errors.get(reason, 0) + 1
+            return
+        if target.q_base is None:
+            if target.held:
+                return  # nothing accepted yet (the first frames were held or rejected)
+            raise T2RError(f"retargeter for {self.label!r} gives no base targets (a fixed wrist); "
+                           "collect drives the hand's floating base: use a free-wrist retargeter")
+        self.target = target
+
+    def reset(self, pose: np.ndarray) -> None:
+        self.rec.reset(self.target.q, self.target.q_base, pose)
+
+    def step(self, dt: float, pose: np.ndarray) -> ContactState:
+        self.state = self.rec.step(self.target.q, self.target.q_base, dt, pose)
+        return self.state
+
+    @property
+    def targets_row(self) -> np.ndarray:
+        return np.concatenate([self.target.q, self.target.q_base])
+
+
+# -- latency ----------------------------------------------------------------------------------------------
+class Timings:
+    """Per-stage durations [ms] in a sliding window (and all of them with ``keep``)."""
+
+    def __init__(self, window: int = 600, keep: bool = False):
+        self._window = {s: deque(maxlen=window) for s in STAGES}
+        self.all: dict[str, list[float]] | None = {s: [] for s in STAGES} if keep else None
+
+    def add(self, stage: str, ms: float) -> None:
+        self._window[stage].append(ms)
+        if self.all is not None:
+            self.all[stage].append(ms)
+
+    def percentiles(self) -> dict[str, tuple[float, float]]:
+        """stage -> (p50, p95) [ms] over the window (NaN when empty)."""
+        out = {}
+        for s, values in self._window.items():
+            v = np.fromiter(list(values), float)
+            out[s] = (float(np.percentile(v, 50)), float(np.percentile(v, 95))) if len(v) else (math.nan, math.nan)
+        return out
+
+
+# -- recording --------------------------------------------------------------------------------------------
+class Recorder:
+    """Writes queued frames and tick records into the open episode file, in its own thread.
+
+    Every call only queues, so the tick never waits for the disk; the operations run in call order."""
+
+    def __init__(self):
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.writer: DemoWriter | None = None
+        self.recording = False
+        self.backlog_max = 0
+        self.errors: list[str] = []
+        self._thread = threading.Thread(target=self._run, name="collect recorder", daemon=True)
+        self._thread.start()
+
+    def open(self, path: Path, metadata: Mapping[str, Any]) -> None:
+        self._queue.put(("open", path, dict(metadata)))
+        self.recording = True
+
+    def frame(self, frame: Frame, source: str) -> None:
+        """A raw source frame (called from the source threads); dropped while no episode records."""
+        if self.recording:
+            self._queue.put(("frame", frame, source))
+
+    def array(self, topic: str, data: np.ndarray, t_host: float) -> None:
+        self._queue.put(("array", topic, data, t_host))
+
+    def close(self, metadata: Mapping[str, Any]) -> None:
+        """Finish the open file after everything queued before (adding ``metadata`` first)."""
+        self.recording = False
+        self._queue.put(("close", dict(metadata)))
+
+    def delete(self, path: Path) -> None:
+        self._queue.put(("delete", path))
+
+    def drain(self, timeout: float = 30.0) -> bool:
+        """Wait until everything queued so far is done; False on timeout."""
+        done = threading.Event()
+        self._queue.put(("sync", done))
+        return done.wait(timeout)
+
+    def finish(self, timeout: float = 30.0) -> bool:
+        """Do everything queued, then end the thread; False on timeout."""
+        done = self.drain(timeout)
+        self._queue.put(("quit",))
+        self._thread.join(timeout)
+        return done
+
+    def abort(self) -> None:
+        """Close the file at once (from a signal handler); records still queued are lost."""
+        writer = self.writer
+        if writer is not None:
+            writer.close()
+
+    def _run(self) -> None:
+        from t2r_toolkit.demo import DemoError
+
+        while True:
+            try:
+                item = self._queue.get(timeout=0.1)
+            except queue.Empty:
+                writer = self.writer
+                if writer is not None and not writer.closed:
+                    writer.poll()
+                continue
+            self.backlog_max = max(self.backlog_max, self._queue.qsize())
+            op = item[0]
+            if op == "quit":
+                return
+            try:
+                if op == "frame":
+                    if self.writer is not None:
+                        self.writer.write_frame(item[1], source=item[2])
+                elif op == "array":
+                    if self.writer is not None:
+                        self.writer.write(item[1], item[2], t_host=item[3])
+                elif op == "open":
+                    self.writer = DemoWriter(item[1], metadata=item[2])
+                elif op == "close":
+                    writer, self.writer = self.writer, None
+                    if writer is not None and not writer.closed:
+                        writer.add_metadata(item[1])
+                        writer.close()
+                elif op == "delete":
+                    item[1].unlink(missing_ok=True)
+                elif op == "sync":
+                    item[1].set()
+            except (DemoError, OSError) as exc:  # a second signal closed the file, or the disk failed
+                if op in ("open", "close", "delete"):
+                    self.errors.append(str(exc))
+                    log.warning("recorder: %s", exc)
+
+
+# -- episodes ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class EpisodeSummary:
+    """What an episode was: its file, length and contact agreement with the human, per hand."""
+
+    index: int
+    path: Path
+    kept: bool
+    duration_s: float
+    ticks: int
+    stopped_by: str
+    hands: dict[str, dict]
+    """label -> ``f1_pct``, ``precision_pct``, ``recall_pct``, ``onset_ms``, ``completion`` (None without a task
+    tracker), ``failure``."""
+    stale: dict[str, int]
+    """``uri/stream`` -> times it went stale during the episode."""
+    late_ticks: int
+    dropped: int
+
+    def lines(self) -> list[str]:
+        state = "kept" if self.kept else "discarded"
+        out = [(f"episode {self.index}: {self.path.name} {state}, {self.duration_s:.1f} s, {self.ticks} ticks, "
+                f"stopped by {self.stopped_by}")]
+        if not self.ticks:
+            out.append("  no hand motion arrived: nothing was simulated")
+        for label, h in self.hands.items():
+            completion = "" if h["completion"] is None else f", completion {100 * h['completion']:.0f}%"
+            failure = f" ({h['failure']})" if h.get("failure") else ""
+            out.append(f"  {label}: contact agreement with the human F1 {_pct(h['f1_pct'])}, precision "
+                       f"{_pct(h['precision_pct'])}, recall {_pct(h['recall_pct'])}{completion}{failure}")
+        if self.stale:
+            out.append("  stale: " + ", ".join(f"{k} x{v}" for k, v in self.stale.items()))
+        if self.late_ticks or self.dropped:
+            out.append(f"  late ticks {self.late_ticks}, dropped frames {self.dropped}")
+        return out
+
+    def as_dict(self) -> dict:
+        """JSON values (NaN as None)."""
+        return _jsonable({"index": self.index, "path": str(self.path), "kept": self.kept,
+                          "duration_s": self.duration_s, "ticks": self.ticks, "stopped_by": self.stopped_by,
+                          "hands": self.hands, "stale": self.stale, "late_ticks": self.late_ticks,
+                          "dropped": self.dropped})
+
+
+def _pct(x: float) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{x:.1f}%"
+
+
+class _Episode:
+    def __init__(self, index: int, path: Path, started: float, stale0: dict[str, int], late0: int, dropped0: int):
+        self.index, self.path, self.started = index, path, started
+        self.ticks = 0
+        self.t: list[float] = []
+        self.human: list[np.ndarray] = []
+        self.robot: dict[str, list[np.ndarray]] = {}
+        self.stale0, self.late0, self.dropped0 = stale0, late0, dropped0
+        self.live = False
+        """True once every hand was reset onto this episode's first targets."""
+        self.summary: EpisodeSummary | None = None
+        self.touched = 0
+        """Ticks that had the glove's touch (without any, agreement with the human is not scored)."""
+
+
+# -- the live state the viewer shows ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class HandView:
+    label: str
+    xpos: np.ndarray
+    """(nbody, 3) body positions of the hand's simulation [m]."""
+    xquat: np.ndarray
+    contact: np.ndarray
+    """(K,) bool"""
+    human: np.ndarray | None
+    """(K,) bool: the human's touch on the paired regions."""
+    forces: np.ndarray
+
+
+@dataclass(frozen=True)
+class LiveState:
+    """A snapshot published by every tick (the viewer reads the newest)."""
+
+    tick: int
+    hands: tuple[HandView, ...]
+    hand_frame: HandMotionFrame | None
+    human_touch: np.ndarray | None
+    """(9,) bool T1..P4"""
+    object_pose: np.ndarray | None
+    episode: str
+    """idle | recording N | stopped N (keep or discard?)"""
+
+
+class Collector:
+    """The runner of the live loop; see the module docstring. One thread calls `run`; others may call
+    `request` (start, stop, keep, discard), `stop`, `status` and `snapshot`.
+
+    ``viewer_factory(collector)`` makes the viewer (an object with ``start()`` and ``stop()``), e.g.
+    `t2r_toolkit.collect_view.CollectView.factory`; None runs headless."""
+
+    def __init__(self, options: CollectOptions, *, viewer_factory: Callable[[Collector], Any] | None = None):
+        from t2r_toolkit.plugins import get_plugins
+
+        if not options.rate_hz > 0:
+            raise T2RError(f"--rate must be positive, got {options.rate_hz}")
+        if not options.hands:
+            raise T2RError("give at least one --hand")
+        if not options.sources:
+            raise T2RError("give at least one --source")
+        self.options = opt = options
+        self.period = 1.0 / opt.rate_hz
+        plugins = get_plugins()
+        specs = [plugins.hands.get(name) for name in opt.hands]
+        sides = {s.side for s in specs}
+        if len(sides) > 1:
+            raise T2RError(f"the hands {', '.join(s.name for s in specs)} are of different sides; one person "
+                           "drives them all, so give hands of one side")
+        self.side = sides.pop()
+        factory = plugins["retargeters"].get(opt.retargeter)
+        self.recorder = Recorder()
+        self.sources: list[Source] = []
+        try:
+            for item in opt.sources:
+                self.sources.append(self._open(item))
+            self.scene = self._scene()
+            self.hands = [HandSim(label, spec, factory(spec), self.scene["build"])
+                          for label, spec in zip(_labels([s.name for s in specs]), specs)]
+            self.touch = self._touch()
+        except BaseException:
+            for s in self.sources:
+                s.driver.close()
+            raise
+        self.instance = self.hands[0].rec.instance
+        self.timings = Timings(keep=opt.keep_timings)
+        self.summaries: list[EpisodeSummary] = []
+        self.on_summary: Callable[[EpisodeSummary], None] | None = None
+        self.tick_count = 0
+        self.late_ticks = 0
+        self.first_tick = self.last_tick = math.nan
+        """`time.monotonic` of the first and the latest tick."""
+        self.tick_times: deque = deque(maxlen=int(2 * opt.rate_hz) + 2)
+        self.stop_reason: str | None = None
+        self._stop = threading.Event()
+        self._requests: queue.SimpleQueue = queue.SimpleQueue()
+        self._episode: _Episode | None = None
+        self._pending: _Episode | None = None
+        """A stopped episode waiting for keep or discard."""
+        self._last_hand: tuple[int, int] = (-1, 0)
+        self._last_glove: tuple[int, int] = (-1, 0)
+        self._human9: np.ndarray | None = None
+        self._other_side = 0
+        self._state: LiveState | None = None
+        self._ticked = threading.Condition()
+        self._started = math.nan
+        self._viewer = viewer_factory(self) if viewer_factory is not None else None
+
+    # -- setup ------------------------------------------------------------------------------------------
+    def _open(self, item: str | Driver) -> Source:
+        if isinstance(item, Driver):
+            driver, uri = item, item.uri
+        else:
+            scheme, target = parse_uri(item)
+            target, query = split_query(target)
+            if scheme == "replay":
+                query.setdefault("restamp", True)  # the recording's clock is long past: live fusion uses now
+            driver, uri = open_driver(f"{scheme}:{target}", **query), item
+        driver.open()
+        return Source(driver, uri, self.recorder.frame)
+
+    def _meta(self, key: str) -> Any:
+        """``key`` from the first source whose metadata has it (a replayed demo, the synthetic demonstrator)."""
+        for s in self.sources:
+            if s.metadata.get(key) is not None:
+                return s.metadata[key]
+        return None
+
+    def _scene(self) -> dict:
+        from t2r_toolkit.tasks.base import get_task
+
+        opt = self.options
+        source_task = self._meta("task")
+        name = opt.task or source_task
+        if name is None:
+            raise T2RError("no task scene: the sources name none; pass --task (the object's scene, e.g. pick)")
+        task = get_task(str(name))
+        same = source_task is None or str(source_task) == task.name  # the sources' object and seed apply
+        obj = opt.object if opt.object is not None else self._meta("object") if same else None
+        if opt.seed is not None:
+            seed = opt.seed
+        else:
+            seed = int(self._meta("seed") or 0) if same else 0
+        randomize = bool(self._meta("randomize")) if same and self._meta("randomize") is not None else True
+        return {"task": task.name, "object": obj, "seed": seed, "randomize": randomize, "source": self._scene_keys(),
+                "build": lambda scene: task.build(scene, object=obj, seed=seed, randomize=randomize)}
+
+    def _scene_keys(self) -> tuple:
+        return tuple(self._meta(k) for k in ("task", "object", "seed", "randomize"))
+
+    def _touch(self) -> LiveTouch:
+        from t2r_toolkit.plugins import get_plugins
+        from t2r_toolkit.sensors.layout import load_layout
+        from t2r_toolkit.touch import demo_thresholds
+
+        name = str(self.options.layout or self._meta("layout") or f"juqiao_{self.side}")
+        if name.endswith(".toml") and Path(name).is_file():
+            layout = load_layout(name)
+        else:
+            layout = get_plugins()["tactile_layouts"].get(name)
+        value = self._meta("tactile_thresholds") if self.options.layout is None else None
+        thresholds = demo_thresholds(layout, np.zeros((0, layout.num_slots)), value)[0] if isinstance(value, dict) else None
+        return LiveTouch(layout, thresholds)
+
+    # -- control ----------------------------------------------------------------------------------------
+    def request(self, command: str) -> None:
+        """``start``, ``stop``, ``keep`` or ``discard``, carried out at the next tick (any thread)."""
+        if command not in ("start", "stop", "keep", "discard"):
+            raise T2RError(f"unknown episode command {command!r}; expected start, stop, keep or discard")
+        self._requests.put(command)
+
+    def stop(self, reason: str = "stopped") -> None:
+        """End the loop after the current tick (safe from a signal handler); the open episode is kept."""
+        if self.stop_reason is None:
+            self.stop_reason = reason
+        self._stop.set()
+
+    def abort(self) -> None:
+        """Close the open episode file now (a second Ctrl-C); records still queued are lost."""
+        self.recorder.abort()
+
+    @property
+    def episode_state(self) -> str:
+        if self._episode is not None:
+            return f"recording {self._episode.index}" if self._episode.live else f"waiting {self._episode.index}"
+        if self._pending is not None:
+            return f"stopped {self._pending.index}"
+        return "idle"
+
+    def snapshot(self) -> LiveState | None:
+        """The newest tick's state (None before the first tick)."""
+        return self._state
+
+    def wait_tick(self, timeout: float) -> LiveState | None:
+        """Block until the next tick has published (or ``timeout`` [s]); the newest state. The viewer draws right
+        after a tick, in the loop's idle time, so that its Python work rarely competes with a tick for the GIL."""
+        with self._ticked:
+            self._ticked.wait(timeout)
+        return self._state
+
+    # -- the loop ---------------------------------------------------------------------------------------
+    def run(self) -> list[EpisodeSummary]:
+        """Tick until stopped, --episodes kept or every source ended; returns the episode summaries."""
+        opt = self.options
+        opt.out.mkdir(parents=True, exist_ok=True)
+        for s in self.sources:
+            s.start()
+        self._started = start = time.monotonic()
+        if self._viewer is not None:
+            self._viewer.start()
+        if opt.auto_start:
+            self.request("start")
+        k, last_k = 0, -1
+        interval = sys.getswitchinterval()
+        if opt.switch_interval_s is not None:
+            sys.setswitchinterval(opt.switch_interval_s)
+        try:
+            while not self._stop.is_set():
+                now = time.monotonic()
+                wait = start + k * self.period - now
+                if wait > 0:
+                    time.sleep(min(wait, 0.05))  # a plain sleep: a signal handler runs at once
+                    continue
+                behind = int(-wait / self.period)
+                if behind:  # a tick ran long: skip the ticks missed, keep the schedule
+                    self.late_ticks += behind
+                    k += behind
+                self._tick(now, (k - last_k) * self.period if last_k >= 0 else self.period)
+                last_k, k = k, k + 1
+                if all(s.ended for s in self.sources):
+                    self.stop("sources ended")
+        finally:
+            sys.setswitchinterval(interval)
+            self._finish()
+        return self.summaries
+
+    def _finish(self) -> None:
+        reason = self.stop_reason or "stopped"
+        if self._episode is not None:
+            self._end_episode(reason, keep=True)
+        if self._pending is not None:
+            self._decide(True)  # an undecided episode is kept: its file is already whole
+        for s in self.sources:
+            s.request_stop()
+        if self._viewer is not None:
+            self._viewer.stop()
+        for s in self.sources:
+            s.stop()
+        if not self.recorder.finish():
+            log.warning("the recorder did not finish writing within 30 s")
+
+    def _tick(self, now: float, dt: float) -> None:
+        t0, cpu0 = time.perf_counter(), time.thread_time()
+        wall = time.time()
+        self.tick_times.append(now)
+        self._commands(now)
+        # read: the newest frame of every stream, the object pose at the tick time, the human's touch
+        self._check_stale(now)
+        hand_frame, key = self._newest("hand")
+        pose = self._object_pose(now)
+        glove, glove_key = self._newest("glove")
+        if glove is not None and glove_key != self._last_glove:  # binarise (and calibrate on) each frame once
+            self._last_glove, self._human9 = glove_key, self.touch.update(glove.taxels)
+        human9 = self._human9
+        t1 = time.perf_counter()
+        # retarget: only a new hand frame (retargeting one frame twice would only filter it again)
+        if hand_frame is not None and key != self._last_hand:
+            self._last_hand = key
+            if hand_frame.side == self.side:
+                for h in self.hands:
+                    h.push(hand_frame)
+            elif not self._other_side:
+                log.warning("hand motion of the %s hand ignored: the hands are %s hands", hand_frame.side, self.side)
+                self._other_side += 1
+        t2 = time.perf_counter()
+        # sim: a new episode resets every hand onto this tick's targets, so that the file replays exactly
+        ep = self._episode
+        if ep is not None and not ep.live and all(h.target is not None for h in self.hands):
+            for h in self.hands:
+                h.reset(pose)
+            ep.live = True
+        for h in self.hands:
+            if h.target is None:
+                continue
+            if h.state is None:
+                h.reset(pose)  # its first target: start there, not at the model's origin
+            h.step(dt, pose)
+        t3 = time.perf_counter()
+        if ep is not None and ep.live:
+            self._record(ep, wall, dt, pose, human9, now)
+        t4, cpu4 = time.perf_counter(), time.thread_time()
+        self.tick_count += 1
+        self.first_tick = now if self.tick_count == 1 else self.first_tick
+        self.last_tick = now
+        self._publish(hand_frame, human9, pose)
+        for stage, seconds in (("read", t1 - t0), ("retarget", t2 - t1), ("sim", t3 - t2), ("record", t4 - t3),
+                               ("compute", t4 - t0), ("compute_cpu", cpu4 - cpu0)):
+            self.timings.add(stage, 1e3 * seconds)
+        if ep is not None and self.options.duration is not None and now - ep.started >= self.options.duration:
+            self._end_episode("duration", keep=True)
+            if self.options.auto_start and not self._stop.is_set():
+                self._start_episode(now)
+
+    def _newest(self, kind: str) -> tuple[Frame | None, tuple[int, int]]:
+        """The newest frame of ``kind`` from the first source (in --source order) whose stream is not stale, else
+        from the first that has one; with a key ``(source index, sequence)`` that changes with every frame."""
+        fallback: tuple[Frame | None, tuple[int, int]] = (None, (-1, 0))
+        for i, s in enumerate(self.sources):
+            frame, seq, _ = s.latest(kind)
+            if frame is None:
+                continue
+            if not s.streams[kind].stale:
+                return frame, (i, seq)
+            if fallback[0] is None:
+                fallback = (frame, (i, seq))
+        return fallback
+
+    def _object_pose(self, now: float) -> np.ndarray:
+        """(7,) the tracked object pose at ``now``: from the first live tracker, else the last pose any gave."""
+        held = None
+        for s in self.sources:
+            with s.lock:
+                samples = list(s.poses)
+                stream = s.streams.get("object")
+            if samples and stream is not None and not stream.stale:
+                return _pose_at(samples, now - self.options.pose_delay_s)
+            if samples and held is None:
+                held = samples[-1][1].copy()
+        return held if held is not None else np.asarray(self.instance.object.pose_world, float)
+
+    def _check_stale(self, now: float) -> None:
+        opt = self.options
+        for s in self.sources:
+            with s.lock:
+                streams = list(s.streams.values())
+            if not streams and not s.silent and now - self._started > opt.startup_s:
+                s.silent = True
+                log.warning("%s: no frame in %.1f s since the start: stale", s.uri, now - self._started)
+            for st in streams:
+                if s.ended:  # an ended source is shown as ended, not counted as stale
+                    st.stale = True
+                    continue
+                period = st.period if math.isfinite(st.period) else self.period
+                limit = max(opt.stale_min_s, opt.stale_factor * period)
+                if st.frames < PERIOD_FRAMES:  # the period is not known yet
+                    limit = max(limit, UNKNOWN_PERIOD_STALE_S)
+                stale = now - st.arrival > limit
+                if stale and not st.stale:
+                    st.stale_events += 1
+                    st.stale_since = st.arrival
+                    log.warning("%s: no %s frame for %.2f s (period %.0f ms): stale", s.uri, st.name,
+                                now - st.arrival, 1e3 * period)
+                elif st.stale and not stale:
+                    log.info("%s: %s frames again after %.2f s", s.uri, st.name, now - st.stale_since)
+                st.stale = stale
+
+    def _publish(self, hand_frame, human9, pose) -> None:
+        views = []
+        for h in self.hands:
+            if h.state is None:
+                continue
+            d = h.rec.data
+            human = None if human9 is None else human9[h.human_index]
+            views.append(HandView(h.label, d.xpos.copy(), d.xquat.copy(), h.state.contact, human, h.state.forces))
+        self._state = LiveState(self.tick_count, tuple(views), hand_frame, human9, pose, self.episode_state)
+        with self._ticked:
+            self._ticked.notify_all()
+
+    # -- episodes ---------------------------------------------------------------------------------------
+    def _done(self) -> bool:
+        n = self.options.episodes
+        return n is not None and sum(1 for s in self.summaries if s.kept) >= n
+
+    def _commands(self, now: float) -> None:
+        while True:
+            try:
+                cmd = self._requests.get_nowait()
+            except queue.Empty:
+                return
+            if cmd == "start":
+                if self._pending is not None:
+                    self._decide(True)  # starting the next episode keeps an undecided one
+                if self._episode is None and not self._stop.is_set():
+                    self._start_episode(now)
+            elif cmd == "stop" and self._episode is not None:
+                self._end_episode("stop button", keep=None)
+            elif cmd in ("keep", "discard"):
+                if self._episode is not None:
+                    self._end_episode(f"{cmd} button", keep=None)
+                if self._pending is not None:
+                    self._decide(cmd == "keep")
+
+    def _next_path(self) -> tuple[int, Path]:
+        """The next free ``episode_NNN.mcap`` in --out (never overwrites an earlier session's file)."""
+        taken = [int(p.stem[len("episode_"):]) for p in self.options.out.glob("episode_*.mcap")
+                 if p.stem[len("episode_"):].isdigit()]
+        used = [s.index for s in self.summaries] + ([self._pending.index] if self._pending else [])
+        index = max(taken + used, default=0) + 1
+        return index, self.options.out / f"episode_{index:03d}.mcap"
+
+    def _start_episode(self, now: float) -> None:
+        if self._scene_keys() != self.scene["source"]:  # e.g. synthetic:...?loop=true moved on to a new seed
+            log.warning("the sources now demonstrate another scene (task, object, seed, randomize %s, was %s); the "
+                        "hands are still simulated in the first one: restart collect for the new scene",
+                        self._scene_keys(), self.scene["source"])
+        index, path = self._next_path()
+        stale0 = {f"{s.uri}/{k}": st.stale_events for s in self.sources for k, st in list(s.streams.items())}
+        self._episode = _Episode(index, path, now, stale0, self.late_ticks, self._dropped())
+        self.recorder.open(path, self._metadata())
+        log.info("episode %d: recording to %s", index, path)
+
+    def _metadata(self) -> dict:
+        sc = self.scene
+        hands = {h.label: {"hand": h.spec.name, "joints": list(h.spec.joints), "regions": list(h.regions),
+                           "targets": f"q ({h.spec.dof}) then q_base (6)"} for h in self.hands}
+        meta = {"task": sc["task"], "object": sc["object"] or self.instance.object.name, "seed": sc["seed"],
+                "randomize": sc["randomize"], "hand": self.hands[0].spec.name, "layout": self.touch.layout.name,
+                "sources": [s.uri for s in self.sources], "recorded_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "collect": {"rate_hz": self.options.rate_hz, "retargeter": self.options.retargeter,
+                            "mode": "tracked", "hands": hands}}
+        th = self.touch.metadata()
+        if th is not None:
+            meta["tactile_thresholds"] = th
+        return meta
+
+    def _record(self, ep: _Episode, wall: float, dt: float, pose: np.ndarray, human9, now: float) -> None:
+        rec = self.recorder
+        ep.touched += human9 is not None
+        human9 = np.zeros(len(HUMAN_REGIONS), bool) if human9 is None else human9
+        rec.array("/collect/tick", np.array([ep.ticks, now - ep.started, dt]), wall)
+        rec.array("/collect/object_pose", pose, wall)
+        rec.array("/human/contacts", human9, wall)
+        for h in self.hands:
+            rec.array(f"/robot/{h.label}/targets", h.targets_row, wall)
+            rec.array(f"/robot/{h.label}/contacts", h.state.contact, wall)
+            rec.array(f"/robot/{h.label}/forces", h.state.forces, wall)
+            ep.robot.setdefault(h.label, []).append(h.state.contact)
+        ep.t.append(now - ep.started)
+        ep.human.append(human9)
+        ep.ticks += 1
+
+    def _dropped(self) -> int:
+        """Frames the drivers could not use (incomplete, corrupt, duplicated, out of order), all sources."""
+        total = 0
+        for s in self.sources:
+            st = s.driver.stats
+            total += st.dropped + st.corrupt + st.duplicates + st.out_of_order
+        return total
+
+    def _end_episode(self, reason: str, *, keep: bool | None) -> None:
+        """Finalise the open episode's file; ``keep`` None leaves keep-or-discard to a later request."""
+        from t2r_toolkit.contacts import evaluate_contacts
+
+        ep, self._episode = self._episode, None
+        if ep is None:
+            return
+        now = time.monotonic()
+        t = np.asarray(ep.t, float)
+        human9 = np.asarray(ep.human, bool).reshape(-1, len(HUMAN_REGIONS))
+        hands = {}
+        for h in self.hands:
+            robot = np.asarray(ep.robot.get(h.label, []), bool).reshape(-1, len(h.regions))
+            if len(robot) and ep.touched:
+                row = evaluate_contacts(robot, human9[:, h.human_index], t).row()
+            else:  # no ticks, or no glove: nothing to agree with
+                row = dict.fromkeys(("f1_pct", "precision_pct", "recall_pct", "onset_ms"), math.nan)
+            tracker = h.rec.tracker if ep.live else None
+            hands[h.label] = {"hand": h.spec.name, "f1_pct": row["f1_pct"], "precision_pct": row["precision_pct"],
+                              "recall_pct": row["recall_pct"], "onset_ms": row["onset_ms"],
+                              "completion": None if tracker is None else float(tracker.completion()),
+                              "failure": None if tracker is None else tracker.failed(),
+                              "retarget_errors": dict(h.errors)}
+        stale = {}
+        for s in self.sources:
+            for k, st in list(s.streams.items()):
+                n = st.stale_events - ep.stale0.get(f"{s.uri}/{k}", 0)
+                if n:
+                    stale[f"{s.uri}/{k}"] = n
+            if s.silent:
+                stale[f"{s.uri}/(no frames)"] = 1
+        summary = EpisodeSummary(ep.index, ep.path, True, now - ep.started, ep.ticks, reason, hands, stale,
+                                 self.late_ticks - ep.late0, self._dropped() - ep.dropped0)
+        meta = {"collect_summary": summary.as_dict(), "stopped_by": reason,
+                "driver_stats": {s.uri: s.driver.stats.as_dict() for s in self.sources}}
+        th = self.touch.metadata()
+        if th is not None:
+            meta["tactile_thresholds"] = th
+        self.recorder.close(meta)
+        ep.summary = summary
+        self._pending = ep
+        log.info("episode %d: %d ticks in %.1f s (%s)", ep.index, ep.ticks, summary.duration_s, reason)
+        if keep is not None:
+            self._decide(keep)
+
+    def _decide(self, keep: bool) -> None:
+        ep, self._pending = self._pending, None
+        if ep is None:
+            return
+        summary = replace(ep.summary, kept=keep)
+        if not keep:
+            self.recorder.delete(ep.path)
+        self.summaries.append(summary)
+        if self.on_summary is not None:
+            self.on_summary(summary)
+        if keep and self._done():
+            self.stop(f"--episodes {self.options.episodes} reached")
+
+    # -- status -----------------------------------------------------------------------------------------
+    def status(self) -> dict:
+        """Loop rate [Hz], per-stage (p50, p95) [ms], dropped frames, late ticks, streams and the episode."""
+        times = list(self.tick_times)
+        rate = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 2 and times[-1] > times[0] else math.nan
+        now = time.monotonic()
+        streams = []
+        for s in self.sources:
+            with s.lock:
+                items = list(s.streams.items())
+            for k, st in items:
+                streams.append({"name": f"{s.uri}/{k}", "rate_hz": 1.0 / st.period if st.period > 0 else math.nan,
+                                "age_s": now - st.arrival, "stale": st.stale, "stale_events": st.stale_events,
+                                "ended": s.ended})
+            if not items:
+                streams.append({"name": s.uri, "rate_hz": math.nan, "age_s": math.inf, "stale": s.silent,
+                                "stale_events": int(s.silent), "ended": s.ended})
+        ep = self._episode
+        return {"rate_hz": rate, "target_hz": self.options.rate_hz, "ticks": self.tick_count,
+                "latency_ms": self.timings.percentiles(), "dropped": self._dropped(), "late_ticks": self.late_ticks,
+                "streams": streams, "episode": self.episode_state,
+                "episode_s": None if ep is None else now - ep.started, "touch": self.touch.source,
+                "kept": sum(1 for s in self.summaries if s.kept), "recorder_backlog": self.recorder.backlog_max,
+                "retarget_errors": {h.label: sum(h.errors.values()) for h in self.hands}}
+
+
+def _labels(names: Sequence[str]) -> list[str]:
+    """Unique topic labels: a hand given twice becomes ``name``, ``name_2``, ..."""
+    out, seen = [], {}
+    for n in names:
+        seen[n] = seen.get(n, 0) + 1
+        out.append(n if seen[n] == 1 else f"{n}_{seen[n]}")
+    return out
+
+
+def _jsonable(value: Any) -> Any:
+    """Plain JSON values (NaN and inf as None)."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

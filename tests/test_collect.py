@@ -1,0 +1,249 @@
+"""``t2r collect``: the live loop headless on a replayed pick, checked against an offline reconstruction.
+
+The source is a scripted pick written here (the hand descends over the cube, closes and lifts it; the glove's
+palm and fingertip regions load on a schedule), replayed in real time through ``replay:``, so that the robot
+hands really touch the object and the human's touch partly agrees with them.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from t2r_toolkit.collect import CollectOptions, Collector
+from t2r_toolkit.demo import DemoWriter, read_demo
+from t2r_toolkit.plugins import get_plugins
+from t2r_toolkit.reconstruct import Reconstructor
+from t2r_toolkit.sensors.base import Driver
+from t2r_toolkit.tasks.base import get_task
+from t2r_toolkit.types import HandMotionFrame, ObjectPoseFrame, TaxelFrame
+
+REPO = Path(__file__).resolve().parents[1]
+TOUCH = {"P1": 1.3, "P2": 1.3, "T1": 2.2, "T2": 2.2, "T3": 2.2}
+"""[s] when the scripted human starts touching each region."""
+
+
+def scripted_pick(path: Path, seconds: float = 4.0, rate: float = 60.0, pose_rate: float = 30.0, seed: int = 0) -> Path:
+    """Write a pick demonstration: hand motion and glove at ``rate``, object poses at ``pose_rate`` [Hz]."""
+    from t2r_toolkit.human import GRASPS, build_human_hand
+    from t2r_toolkit.sim import new_scene, quat_from_matrix
+
+    inst = get_task("pick").build(new_scene(), object="cube", seed=seed)
+    layout = get_plugins()["tactile_layouts"].get("juqiao_right")
+    model, hand = build_human_hand()
+    data = mujoco.MjData(model)
+    style = GRASPS["power"]
+    R = np.column_stack([[0, 0, -1], [0, 1, 0], [1, 0, 0]]).astype(float)  # palm down, fingers along +x
+    wxyz = quat_from_matrix(R)
+    obj0 = np.asarray(inst.object.pose_world)
+    rng = np.random.default_rng(seed)
+    meta = {"task": "pick", "object": "cube", "seed": seed, "randomize": True, "layout": "juqiao_right",
+            "tactile_thresholds": {"groups": {"fingertip": 8.0, "palm": 8.0}, "baseline": [2.0] * 256}}
+    with DemoWriter(path, metadata=meta) as out:
+        t0 = 1000.0
+        for k in range(int(seconds * rate)):
+            t = k / rate
+            descend, close, lift = (float(np.clip(x, 0, 1)) for x in (t / 1.5, (t - 1.5) / 1.0, (t - 2.5) / 1.0))
+            q = (1 - close) * np.asarray(style.preshape) + close * np.asarray(style.closed)
+            hand.set_q(data, hand.coupled(q))
+            mujoco.mj_kinematics(model, data)
+            wrist = np.concatenate([obj0[:3] + [-0.09, 0.0, 0.09 - 0.06 * descend + 0.1 * lift], wxyz])
+            out.write_frame(HandMotionFrame(t_device=math.nan, t_host=t0 + t, wrist=wrist,
+                                            keypoints=hand.keypoints_operator(data)))
+            taxels = rng.integers(0, 5, 256).astype(np.uint8)
+            for region, start in TOUCH.items():
+                if t >= start:
+                    taxels[layout.slot_index[region]] = 120
+            out.write_frame(TaxelFrame(t_device=math.nan, t_host=t0 + t + 0.001, taxels=taxels))
+            if k % round(rate / pose_rate) == 0:
+                pose = obj0.copy()
+                pose[2] += 0.1 * lift
+                out.write_frame(ObjectPoseFrame(t_device=math.nan, t_host=t0 + t + 0.002, pose=pose))
+    return path
+
+
+@pytest.fixture(scope="module")
+def pick(tmp_path_factory) -> Path:
+    return scripted_pick(tmp_path_factory.mktemp("src") / "pick.mcap")
+
+
+def replay_offline(demo, label: str, hand: str):
+    """The recorded per-tick targets, poses and dt through a fresh `Reconstructor`: (contacts, forces)."""
+    meta = demo.metadata
+    task = get_task(meta["task"])
+    spec = get_plugins().hands.get(hand)
+    rec = Reconstructor(spec, lambda scene: task.build(scene, object=meta["object"], seed=meta["seed"],
+                                                       randomize=meta["randomize"]))
+    targets = demo[f"/robot/{label}/targets"].data
+    poses = demo["/collect/object_pose"].data
+    dts = demo["/collect/tick"].data[:, 2]
+    q, q_base = targets[:, : spec.dof], targets[:, spec.dof:]
+    rec.reset(q[0], q_base[0], poses[0])
+    contacts, forces = [], []
+    for i in range(len(targets)):
+        state = rec.step(q[i], q_base[i], float(dts[i]), poses[i])
+        contacts.append(state.contact)
+        forces.append(state.forces)
+    return np.array(contacts), np.array(forces)
+
+
+SYNTHETIC_PICK = "synthetic:pick?seed=0"
+"""The synthetic demonstrator's default pick (the default source of ``t2r collect``)."""
+
+
+@pytest.mark.parametrize("source", ["scripted", "synthetic"])
+def test_headless_episode_reads_and_matches_an_offline_reconstruction(pick, tmp_path, source):
+    uri = f"replay:{pick}" if source == "scripted" else SYNTHETIC_PICK
+    duration = 3.0 if source == "scripted" else 5.0
+    opt = CollectOptions(hands=("leap",), sources=(uri,), out=tmp_path, duration=duration, episodes=1)
+    summaries = Collector(opt).run()
+    assert len(summaries) == 1 and summaries[0].kept and summaries[0].stopped_by == "duration"
+    demo = read_demo(tmp_path / "episode_001.mcap")
+    assert demo.complete
+    ticks = demo["/collect/tick"].data
+    assert 0.5 * 60 * duration <= len(ticks) <= 1.02 * 60 * duration, len(ticks)  # (2 shared cores: not all)
+    assert np.array_equal(ticks[:, 0], np.arange(len(ticks)))
+    # the raw streams are in the same file
+    for topic in ("/human/keypoints", "/human/wrist", "/human/taxels", "/object/pose"):
+        assert len(demo[topic]) > 50, topic
+    contacts = demo["/robot/leap_right/contacts"].data
+    forces = demo["/robot/leap_right/forces"].data
+    assert contacts.dtype == bool and contacts.shape == (len(ticks), 8)
+    if source == "scripted":  # the scripted pick presses the palm onto the cube; the synthetic grasp may vary
+        assert contacts[:, 4:6].any(), "the palm never touched the cube: the fixture lost its contacts"
+    offline_c, offline_f = replay_offline(demo, "leap_right", "leap")
+    np.testing.assert_array_equal(contacts, offline_c)
+    np.testing.assert_allclose(forces, offline_f, rtol=1e-9, atol=1e-9)
+    # the summary scores robot against human touch on the recorded ticks
+    human = demo["/human/contacts"].data
+    assert human.shape == (len(ticks), 9) and human.any()
+    s = summaries[0].hands["leap_right"]
+    assert 0 <= s["f1_pct"] <= 100 and s["completion"] is not None
+    assert demo.metadata["collect_summary"]["hands"]["leap_right"]["f1_pct"] == pytest.approx(s["f1_pct"])
+
+
+class Stall(Driver):
+    """Object poses at 30 Hz for ``live`` seconds, then silence (a tracker that lost the object); ``live=0``
+    never sends anything."""
+
+    scheme = "stall"
+    kind = "object_pose"
+
+    def __init__(self, target: str = "tracker", live: float = 0.5, pose=(0.0, 0.0, 0.03, 1.0, 0.0, 0.0, 0.0)):
+        super().__init__(target)
+        self.live, self.pose = live, np.asarray(pose, float)
+
+    def _open_device(self) -> None:
+        self._t0 = None
+
+    def _close_device(self) -> None:
+        pass
+
+    def _read(self, timeout):
+        self._t0 = time.monotonic() if self._t0 is None else self._t0
+        if time.monotonic() - self._t0 >= self.live:
+            time.sleep(timeout or 0.1)
+            return None
+        time.sleep(1 / 30)
+        return ObjectPoseFrame(t_device=math.nan, t_host=time.time(), pose=self.pose)
+
+
+def test_a_source_that_stops_is_reported_stale_and_the_loop_goes_on(pick, tmp_path, caplog):
+    stall, silent = Stall("lost", live=0.5), Stall("silent", live=0.0)
+    opt = CollectOptions(hands=("leap",), sources=(stall, f"replay:{pick}", silent), out=tmp_path, duration=2.0,
+                         episodes=1, startup_s=0.8, rate_hz=30.0)
+    collector = Collector(opt)
+    with caplog.at_level("WARNING", logger="t2r_toolkit.collect"):
+        summaries = collector.run()
+    status = collector.status()
+    lost = next(s for s in status["streams"] if s["name"] == "stall:lost/object")
+    assert lost["stale"] and lost["stale_events"] == 1 and not lost["ended"]
+    assert next(s for s in status["streams"] if s["name"] == "stall:silent")["stale"]
+    from t2r_toolkit.collect_view import status_markdown
+
+    panel = status_markdown(status)  # what the viewer's status panel shows
+    assert "`stall:lost/object`" in panel and "**STALE**" in panel and "| compute |" in panel
+    stale = summaries[0].stale  # (a loaded machine may also delay the replay's frames past the limit)
+    assert stale["stall:lost/object"] == 1 and stale["stall:silent/(no frames)"] == 1
+    assert "stall:lost: no object frame for" in caplog.text and "stall:silent: no frame in" in caplog.text
+    assert summaries[0].ticks >= 0.5 * 2.0 * 30  # the loop went on
+    # while the first tracker was live its pose was used; afterwards the replayed tracker's
+    demo = read_demo(summaries[0].path)
+    poses, t = demo["/collect/object_pose"].data, demo["/collect/tick"].data[:, 1]
+    from_stall = np.all(np.isclose(poses, stall.pose), axis=1)
+    assert from_stall[(t > 0.1) & (t < 0.4)].all() and not from_stall[t > 1.0].any()
+
+
+def test_two_hands_side_by_side_each_replay_exactly(pick, tmp_path):
+    opt = CollectOptions(hands=("leap", "allegro_right"), sources=(f"replay:{pick}",), out=tmp_path, duration=2.0,
+                         episodes=1)
+    summaries = Collector(opt).run()
+    demo = read_demo(summaries[0].path)
+    assert set(summaries[0].hands) == {"leap_right", "allegro_right"}
+    assert demo.metadata["collect"]["hands"]["allegro_right"]["hand"] == "allegro_right"
+    for label in ("leap_right", "allegro_right"):
+        contacts, forces = replay_offline(demo, label, label)
+        np.testing.assert_array_equal(demo[f"/robot/{label}/contacts"].data, contacts)
+        np.testing.assert_allclose(demo[f"/robot/{label}/forces"].data, forces, rtol=1e-9, atol=1e-9)
+    assert len(demo["/robot/leap_right/targets"]) == len(demo["/robot/allegro_right/targets"]) == len(demo["/collect/tick"])
+
+
+def test_episode_controls_keep_and_discard(pick, tmp_path):
+    opt = CollectOptions(hands=("leap",), sources=(f"replay:{pick}",), out=tmp_path, auto_start=False, rate_hz=30.0)
+    collector = Collector(opt)
+    script = [(0.3, "start"), (0.9, "stop"), (1.1, "discard"), (1.3, "start"), (2.0, "keep")]
+
+    def operator():
+        t0 = time.monotonic()
+        for at, command in script:
+            time.sleep(max(0.0, t0 + at - time.monotonic()))
+            collector.request(command)
+        time.sleep(0.3)
+        collector.stop("test")
+
+    thread = threading.Thread(target=operator)
+    thread.start()
+    summaries = collector.run()
+    thread.join()
+    assert [(s.index, s.kept, s.stopped_by) for s in summaries] == [(1, False, "stop button"), (2, True, "keep button")]
+    assert not (tmp_path / "episode_001.mcap").exists()
+    assert read_demo(tmp_path / "episode_002.mcap").complete
+    assert 0.4 < summaries[1].duration_s < 1.3
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_finalises_the_open_episode(pick, tmp_path, sig):
+    """SIGINT headless; SIGTERM with the viewer serving (on a free port, the episode started by --duration)."""
+    mode = ["--no-viewer"] if sig == signal.SIGINT else ["--port", "0", "--duration", "30"]
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen([sys.executable, "-m", "t2r_toolkit.cli", "collect", *mode, "--source",
+                             f"replay:{pick}", "--out", str(tmp_path)], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    path = tmp_path / "episode_001.mcap"
+    deadline = time.monotonic() + 30
+    while not path.exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    time.sleep(1.0)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    demo = read_demo(path)
+    assert demo.complete and demo.metadata["stopped_by"] == sig.name
+    assert len(demo["/collect/tick"]) > 20 and len(demo["/human/keypoints"]) > 20
+    assert "episode 1: episode_001.mcap kept" in out and f"stopped by {sig.name}" in out
+    assert "contact agreement with the human F1" in out
+    assert f"1 episode(s) kept in {tmp_path} (stopped: {sig.name})" in err
+    assert " Hz  compute p95 " in err  # the progress lines
+    if sig == signal.SIGTERM:
+        assert "viewer: http://127.0.0.1:" in err
+
