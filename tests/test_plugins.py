@@ -108,33 +108,33 @@ def _hands_listed() -> list[str]:
     return [h["name"] for h in json.loads(result.out)]
 
 
-def _installed(dist: str) -> bool:
+def _location(dist: str) -> str | None:
+    """Where ``dist`` is installed (its site-packages folder), or None."""
     from importlib.metadata import PackageNotFoundError, distribution
 
     try:
-        distribution(dist)
-        return True
+        return str(distribution(dist).locate_file(""))
     except PackageNotFoundError:
-        return False
+        return None
 
 
 def test_installing_the_allegro_plugin_adds_the_hand_and_uninstalling_removes_it():
     """A real pip uninstall / install of plugins/t2r-allegro in this environment, restored afterwards."""
     pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
     install = [*pip, "install", "--no-deps", "--no-build-isolation", str(REPO / "plugins" / "t2r-allegro")]
-    was_installed = _installed("t2r-allegro")
+    before = _location("t2r-allegro")
     try:
         subprocess.run([*pip, "uninstall", "-y", "t2r-allegro"], check=True, capture_output=True)
-        if _installed("t2r-allegro"):
+        if _location("t2r-allegro") is not None:
             pytest.skip("t2r-allegro is also installed outside this environment (e.g. a venv over system "
                         "site-packages), so uninstalling it here cannot make it disappear")
         uninstalled = _hands_listed()
         subprocess.run(install, check=True, capture_output=True)
         installed = _hands_listed()
-    finally:
-        if was_installed and not _installed("t2r-allegro"):
+    finally:  # leave the environment as it was
+        if before is not None and _location("t2r-allegro") != before:
             subprocess.run(install, check=True, capture_output=True)
-        elif not was_installed and _installed("t2r-allegro"):
+        elif before is None and _location("t2r-allegro") is not None:
             subprocess.run([*pip, "uninstall", "-y", "t2r-allegro"], check=True, capture_output=True)
     assert "leap_right" in uninstalled and "allegro_right" not in uninstalled
     assert "allegro_right" in installed and "leap_right" in installed
