@@ -13,10 +13,15 @@ from __future__ import annotations
 import json
 import os
 import xml.etree.ElementTree as ET
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import pytest
+from reference_chain import chain, fk
+from reference_chain import homogeneous as _homogeneous
+from reference_chain import revolute as _revolute
+from reference_chain import rpy_to_matrix as _rpy_to_matrix
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -73,53 +78,8 @@ def urdf_joints() -> dict[str, ET.Element]:
 # --------------------------------------------------------------------------- numpy FK
 
 
-def _rpy_to_matrix(rpy) -> np.ndarray:
-    """URDF fixed-axis roll-pitch-yaw: R = Rz(yaw) @ Ry(pitch) @ Rx(roll)."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    return rz @ ry @ rx
-
-
-def _axis_angle(axis, angle: float) -> np.ndarray:
-    k = np.asarray(axis, dtype=float)
-    k = k / np.linalg.norm(k)
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * kx + (1.0 - np.cos(angle)) * (kx @ kx)
-
-
-def _homogeneous(rot: np.ndarray, pos) -> np.ndarray:
-    out = np.eye(4)
-    out[:3, :3] = rot
-    out[:3, 3] = pos
-    return out
-
-
-def _chain(reference: dict, link: str) -> list[dict]:
-    """Reference joints from the root ``base_link`` down to ``link``."""
-    by_child = {j["child"]: j for j in reference["joints"]}
-    chain = []
-    while link in by_child:
-        chain.append(by_child[link])
-        link = by_child[link]["parent"]
-    assert link == "base_link", f"{link} is not the root"
-    return chain[::-1]
-
-
-def _fk(reference: dict, link: str, q: dict[str, float]) -> np.ndarray:
-    """4x4 pose of ``link`` in the ``base_link`` frame for joint angles ``q`` (by joint name, missing = 0)."""
-    pose = np.eye(4)
-    for joint in _chain(reference, link):
-        pose = pose @ _homogeneous(_rpy_to_matrix(joint["rpy"]), joint["xyz"])
-        if joint["type"] == "revolute":
-            pose = pose @ _homogeneous(_axis_angle(joint["axis"], q.get(joint["name"], 0.0)), np.zeros(3))
-    return pose
-
-
-def _revolute(reference: dict) -> dict[str, dict]:
-    return {j["name"]: j for j in reference["joints"] if j["type"] == "revolute"}
+_chain = partial(chain, root="base_link")
+_fk = partial(fk, root="base_link")
 
 
 def _urdf_origin(joint: ET.Element) -> np.ndarray:

@@ -11,10 +11,13 @@ from __future__ import annotations
 
 import json
 import os
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import pytest
+from reference_chain import chain, fk
+from reference_chain import revolute as _revolute
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -49,59 +52,8 @@ def model() -> "mujoco.MjModel":
 # --------------------------------------------------------------------------- numpy FK
 
 
-def _rpy_to_matrix(rpy) -> np.ndarray:
-    """URDF fixed-axis roll-pitch-yaw: R = Rz(yaw) @ Ry(pitch) @ Rx(roll)."""
-    r, p, y = rpy
-    cr, sr = np.cos(r), np.sin(r)
-    cp, sp = np.cos(p), np.sin(p)
-    cy, sy = np.cos(y), np.sin(y)
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    return rz @ ry @ rx
-
-
-def _axis_angle(axis, angle: float) -> np.ndarray:
-    k = np.asarray(axis, dtype=float)
-    k = k / np.linalg.norm(k)
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * kx + (1.0 - np.cos(angle)) * (kx @ kx)
-
-
-def _homogeneous(rot: np.ndarray, pos) -> np.ndarray:
-    out = np.eye(4)
-    out[:3, :3] = rot
-    out[:3, 3] = pos
-    return out
-
-
-def _chain(reference: dict, frame: str) -> list[dict]:
-    """URDF joints from the root link ``base`` down to ``frame``."""
-    by_child = {j["child"]: j for j in reference["joints"]}
-    chain = []
-    link = frame
-    while link in by_child:
-        joint = by_child[link]
-        chain.append(joint)
-        link = joint["parent"]
-    assert link == "base", f"{frame} does not hang from base"
-    return chain[::-1]
-
-
-def _fk(reference: dict, frame: str, q: dict[str, float]) -> np.ndarray:
-    """4x4 pose of ``frame`` in the ``base`` frame for joint angles ``q`` (by joint name)."""
-    pose = np.eye(4)
-    for joint in _chain(reference, frame):
-        pose = pose @ _homogeneous(_rpy_to_matrix(joint["rpy"]), joint["xyz"])
-        if joint["type"] == "revolute":
-            pose = pose @ _homogeneous(_axis_angle(joint["axis"], q[joint["name"]]), np.zeros(3))
-        else:
-            assert joint["type"] == "fixed", joint["type"]
-    return pose
-
-
-def _revolute(reference: dict) -> dict[str, dict]:
-    return {j["name"]: j for j in reference["joints"] if j["type"] == "revolute"}
+_chain = partial(chain, root="base")
+_fk = partial(fk, root="base")
 
 
 # --------------------------------------------------------------------------- tests
