@@ -34,6 +34,9 @@ def _mount() -> None:
     app.command("retarget")(retarget.retarget)
     app.command("eval")(evaluation.eval_command)
     app.command("collect")(collect.collect)
+    from t2r_toolkit.cli import teach
+
+    app.command("teach")(teach.teach)
 
 
 @app.callback()

@@ -1,0 +1,207 @@
+"""The teacher's settings: reward scales, observation groups, curriculum, PPO; presets ``paper``, ``cpu``, ``tiny``.
+
+    cfg = preset("cpu", no_tactile=True, iterations=300)    # frozen; `cfg.runner_cfg()` is rsl-rl's dict
+    cfg.reward.tactile                                       # 0.0: the ``--no-tactile`` ablation
+
+Every number lives here with the reason for its value. The paper (appendix, PPO table) fixes the PPO settings of
+``paper``; it gives no reward weights, so ours are chosen so that a 5 cm position error, a 0.5 rad rotation error
+and a contact pattern wrong in every region each cost about 1 per step.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field
+
+from t2r_toolkit.config import StrictModel
+from t2r_toolkit.errors import UnknownNameError
+from t2r_toolkit.reconstruct import CONTACT_THRESHOLD_N
+
+Positive = Annotated[float, Field(gt=0)]
+NonNeg = Annotated[float, Field(ge=0)]
+Fraction = Annotated[float, Field(gt=0, le=1)]
+
+POLICY_GROUPS = ("joint_state", "reference", "tactile_preference", "object", "contacts", "phase")
+"""Observation groups the actor sees (rsl-rl ``obs_groups["actor"]``)."""
+CRITIC_GROUPS = (*POLICY_GROUPS, "privileged")
+"""The critic also sees privileged simulator state (region forces, guided flag, curriculum, last residual)."""
+
+
+class RewardConfig(StrictModel):
+    """``r = λ1 r_obj + λ2 r_tac + λ3 r_act`` (paper eq. 6); term names are the logged ``reward/<term>``."""
+
+    object: NonNeg = 1.0
+    """λ1: object-motion tracking."""
+    tactile: NonNeg = 1.0
+    """λ2: tactile preference (0 is the ``--no-tactile`` ablation)."""
+    action: NonNeg = 1.0
+    """λ3: residual beyond the hand file's penalty-free range."""
+    position_weight: Positive = 400.0
+    """w_p [1/m^2]: a 5 cm object position error costs 1."""
+    rotation_weight: Positive = 4.0
+    """w_r [1/rad^2]: a 0.5 rad object rotation error costs 1."""
+    transition_weight: NonNeg = 0.5
+    """λΔ: weight of the contact-transition term D(Δc_H, Δc_R) against the state term D(c_H, c_R)."""
+    contact_threshold: Positive = CONTACT_THRESHOLD_N
+    """[N] a robot region is in contact at this net force (the paper's 0.5 N, as `t2r eval`)."""
+
+
+class ObservationConfig(StrictModel):
+    """Named observation groups (see `POLICY_GROUPS`) and their scales."""
+
+    window: Annotated[int, Field(ge=1, le=32)] = 3
+    """Frames of reference and tactile preference ahead of the current one that the policy sees."""
+    joint_velocity_scale: Positive = 0.05
+    """[s/rad] joint velocities of a few rad/s come out O(0.1)."""
+    object_velocity_scale: Positive = 1.0
+    force_scale: Positive = 0.1
+    """[1/N] region forces (critic only), clipped at 10 after scaling."""
+
+
+class ActionConfig(StrictModel):
+    """Residual actions: ``a = scale * a_max * clip(u, -clip, clip)``, ``q_tar = q_ref + a``.
+
+    ``u`` is the policy output (initial std 0.8), ``a_max`` the hand file's residual limits, so ``u = ±1`` is the
+    edge of the penalty-free range on every joint, whatever its unit (rad, m)."""
+
+    scale: Positive = 1.0
+    clip: Positive = 3.0
+    """The residual never exceeds 3 penalty-free ranges: wilder targets only destabilise the contacts."""
+
+
+class CurriculumConfig(StrictModel):
+    """Guided-to-free dynamics (paper stage 3): the object is free up to frame T_f, held on its reference after.
+
+    T_f grows by ``step`` (a fraction of the demonstration) once ``success_rate`` of the last ``window`` free
+    segments of that demonstration kept the object within the tolerances, until T_f = T (all free)."""
+
+    enabled: bool = True
+    """False is the ``--no-curriculum`` ablation: free dynamics from the first frame."""
+    initial: Fraction = 0.1
+    """T_f / T at the start of training."""
+    step: Fraction = 0.1
+    success_rate: Fraction = 0.8
+    window: Annotated[int, Field(ge=1)] = 64
+    """Free segments per demonstration judged at once (about a few rollouts' worth)."""
+    min_free_frames: Annotated[int, Field(ge=1)] = 5
+    """A segment shorter than this (an episode that started just before T_f) proves nothing and is not counted."""
+    position_tolerance: Positive = 0.02
+    """[m] largest object position error of a segment that counts as controlled."""
+    rotation_tolerance: Positive = 0.35
+    """[rad] (20°) the same for rotation."""
+    prefix_starts: Annotated[float, Field(ge=0, le=1)] = 0.5
+    """Share of episode starts drawn inside the free prefix (the rest anywhere), while it is shorter than the whole
+    trajectory: uniform starts would rarely run through a short prefix, so T_f would hardly ever be judged."""
+
+
+class EnvConfig(StrictModel):
+    num_envs: Annotated[int, Field(ge=1)] = 200
+    rate_hz: Positive = 30.0
+    """Control rate [Hz]: the demonstrations are resampled to it (the pose tracker's 30 Hz, as `t2r eval`)."""
+    random_start: bool = True
+    """Episodes start at a random frame of their demonstration (MTBench-style); False: at frame 0."""
+    threads: Annotated[int, Field(ge=0)] = 0
+    """`mujoco.batch.Batch` threads; 0 = all CPUs."""
+    observations: ObservationConfig = ObservationConfig()
+    actions: ActionConfig = ActionConfig()
+
+
+class PPOConfig(StrictModel):
+    """rsl-rl 5.5 `OnPolicyRunner` settings (paper table: Parallel environments ... Entropy coefficient)."""
+
+    num_steps_per_env: Annotated[int, Field(ge=1)] = 512
+    num_learning_epochs: Annotated[int, Field(ge=1)] = 5
+    num_mini_batches: Annotated[int, Field(ge=1)] = 4
+    hidden_dims: tuple[int, ...] = (1024, 1024, 512)
+    activation: Literal["elu", "relu", "tanh", "selu", "lrelu"] = "elu"
+    learning_rate: Positive = 3e-4
+    clip_param: Positive = 0.2
+    max_grad_norm: Positive = 1.0
+    gamma: Fraction = 0.96
+    lam: Fraction = 0.95
+    init_std: Positive = 0.8
+    desired_kl: Positive = 0.016
+    entropy_coef: NonNeg = 0.0
+    value_loss_coef: Positive = 1.0
+    schedule: Literal["adaptive", "fixed"] = "adaptive"
+    obs_normalization: bool = True
+    save_interval: Annotated[int, Field(ge=1)] = 50
+
+
+class TeacherConfig(StrictModel):
+    preset: str = "paper"
+    env: EnvConfig = EnvConfig()
+    reward: RewardConfig = RewardConfig()
+    curriculum: CurriculumConfig = CurriculumConfig()
+    ppo: PPOConfig = PPOConfig()
+    iterations: Annotated[int, Field(ge=1)] = 1500
+    seed: int = 0
+    device: str = "cpu"
+    """Torch device of the policy update (the physics runs on the CPU threads either way)."""
+
+    def runner_cfg(self) -> dict:
+        """A fresh rsl-rl runner dict (the runner mutates the one it gets)."""
+        p = self.ppo
+        model = {"class_name": "MLPModel", "hidden_dims": list(p.hidden_dims), "activation": p.activation,
+                 "obs_normalization": p.obs_normalization}
+        actor = {**model, "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": p.init_std,
+                                               "std_type": "scalar"}}
+        return {
+            "num_steps_per_env": p.num_steps_per_env,
+            "save_interval": p.save_interval,
+            "obs_groups": {"actor": list(POLICY_GROUPS), "critic": list(CRITIC_GROUPS)},
+            "actor": actor,
+            "critic": dict(model),
+            "algorithm": {"class_name": "PPO", "num_learning_epochs": p.num_learning_epochs,
+                          "num_mini_batches": p.num_mini_batches, "clip_param": p.clip_param, "gamma": p.gamma,
+                          "lam": p.lam, "learning_rate": p.learning_rate, "schedule": p.schedule,
+                          "desired_kl": p.desired_kl, "entropy_coef": p.entropy_coef,
+                          "value_loss_coef": p.value_loss_coef, "max_grad_norm": p.max_grad_norm},
+            "check_for_nan": True,
+            "seed": self.seed,
+        }
+
+    def changed(self, **changes) -> TeacherConfig:
+        """A validated copy with nested fields replaced: ``cfg.changed(reward={"tactile": 0.0})``."""
+        data = self.model_dump()
+        for key, value in changes.items():
+            data[key] = {**data[key], **value} if isinstance(value, dict) else value
+        return TeacherConfig.model_validate(data)
+
+
+PRESETS: dict[str, TeacherConfig] = {
+    # the paper's appendix table; a GPU-scale job (about 190 s per iteration of 200 x 512 steps on 2 CPU cores)
+    "paper": TeacherConfig(),
+    # learns on a 2-core CPU: few envs, short rollouts, a small net; the physics dominates the wall time
+    "cpu": TeacherConfig(
+        preset="cpu", iterations=300,
+        env=EnvConfig(num_envs=32),
+        curriculum=CurriculumConfig(window=16),
+        ppo=PPOConfig(num_steps_per_env=64, num_mini_batches=4, hidden_dims=(256, 256, 128), save_interval=25)),
+    # seconds: CI smoke runs of the whole loop, not for learning
+    "tiny": TeacherConfig(
+        preset="tiny", iterations=2,
+        env=EnvConfig(num_envs=4, threads=1),
+        curriculum=CurriculumConfig(window=4, min_free_frames=1),
+        ppo=PPOConfig(num_steps_per_env=8, num_mini_batches=2, num_learning_epochs=2, hidden_dims=(32, 32),
+                      save_interval=1)),
+}
+
+
+def preset(name: str, *, no_tactile: bool = False, no_curriculum: bool = False, iterations: int | None = None,
+           seed: int | None = None) -> TeacherConfig:
+    """A preset with the ablation switches applied (``--no-tactile``: λ2 = 0; ``--no-curriculum``: all free)."""
+    if name not in PRESETS:
+        raise UnknownNameError("teacher preset", name, list(PRESETS))
+    cfg = PRESETS[name]
+    changes: dict = {}
+    if no_tactile:
+        changes["reward"] = {"tactile": 0.0}
+    if no_curriculum:
+        changes["curriculum"] = {"enabled": False}
+    if iterations is not None:
+        changes["iterations"] = iterations
+    if seed is not None:
+        changes["seed"] = seed
+    return cfg.changed(**changes) if changes else cfg

@@ -1,0 +1,116 @@
+"""Training with rsl-rl's runner on the tiny preset (seconds), the run folder, save/load/resume, rollouts export."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+from teacher_helpers import data, leap, push_reference, reference
+
+from t2r_toolkit.teacher.config import preset
+from t2r_toolkit.teacher.export import export_rollouts
+from t2r_toolkit.teacher.policy import Teacher
+from t2r_toolkit.teacher.run import RunError, RunFolder, check_resume
+from t2r_toolkit.teacher.train import train
+
+TERMS = ("reward/object", "reward/tactile", "reward/action", "reward/total", "curriculum/free_fraction")
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """Two iterations of the tiny preset on two references (4 envs x 8 steps each)."""
+    run = tmp_path_factory.mktemp("teacher") / "run"
+    reports = []
+    d = data(reference("still", T=12), push_reference(T=16))
+    result = train(leap(), d, preset("tiny", iterations=2), run, progress=reports.append)
+    return run, d, result, reports
+
+
+def test_training_fills_the_run_folder(trained):
+    run, d, result, reports = trained
+    folder = RunFolder(run)
+    manifest = folder.manifest()
+    assert manifest["format"] == "t2r.teacher/v1"
+    assert (manifest["hand"], manifest["task"], manifest["object"]) == ("leap_right", "pick", "cube")
+    assert [i["name"] for i in manifest["inputs"]] == ["still", "push"]
+    assert manifest["settings"]["preset"] == "tiny" and manifest["settings"]["reward"]["tactile"] == 1.0
+    assert manifest["progress"]["iterations_done"] == 2 and manifest["progress"]["checkpoint"] == "model_1.pt"
+    assert {"t2r_toolkit", "teacher_sha256"} <= set(manifest["code"]) and "rsl_rl" in manifest["libraries"]
+    assert [it for it, _ in folder.checkpoints()] == [0, 1]
+    state = json.loads(RunFolder.env_state_path(folder.latest_checkpoint()).read_text())
+    assert state["iteration"] == 1 and len(state["curriculum"]["free_until"]) == 2
+    curves = folder.curves()
+    assert [row["it"] for row in curves] == [0, 1] and curves[-1]["env_steps"] == 2 * 4 * 8
+    for row in curves:
+        assert all(np.isfinite(row[k]) for k in TERMS)
+        assert row["reward/total"] == pytest.approx(row["reward/object"] + row["reward/tactile"]
+                                                    + row["reward/action"], abs=1e-5)
+    assert Image.open(folder.png_path).size[0] > 0
+    assert [r.iteration for r in reports] == [0, 1] and reports[-1].total == 2
+    assert result.checkpoint.name == "model_1.pt" and result.env_steps == 64
+    restored = folder.data()
+    np.testing.assert_array_equal(restored.demos[1].q_base_ref, d.demos[1].q_base_ref)
+
+
+def test_a_teacher_loads_its_policy_and_rolls_out_freely(trained, tmp_path):
+    run, d, _, _ = trained
+    teacher = Teacher.load(run)
+    saved = torch.load(teacher.checkpoint, weights_only=False)["actor_state_dict"]
+    for k, v in teacher.actor.state_dict().items():
+        assert torch.equal(v, saved[k]), k
+    rollouts = teacher.rollouts()
+    assert [r.demo for r in rollouts] == ["still", "push"]
+    assert rollouts[1].q_target.shape == (16, 22) and rollouts[1].contact.shape == (16, 8)
+    again = teacher.rollouts()
+    np.testing.assert_array_equal(rollouts[1].object_pose, again[1].object_pose)  # deterministic policy
+    out = export_rollouts(teacher, tmp_path / "rollouts.npz", count=2, action_noise=0.1)
+    with np.load(out) as z:
+        header = json.loads(str(z["header"]))
+        assert header["hand"] == "leap_right" and header["count"] == 2 and len(header["joints"]) == 16
+        assert z["q_target"].shape == (4, 16, 22) and z["length"].tolist() == [12, 16, 12, 16]
+        assert z["demo"].tolist() == ["still", "push", "still", "push"]
+        for key in ("q_ref", "q_base_ref", "human_contact", "object_reference", "contact", "forces", "object_pose"):
+            assert z[key].shape[:2] == (4, 16), key
+        assert not np.array_equal(z["q_target"][1], z["q_target"][3])  # the noise made two different rollouts
+
+
+def test_resume_continues_from_the_checkpoint(trained, tmp_path):
+    import shutil
+
+    run0, d, _, _ = trained
+    run = tmp_path / "run"
+    shutil.copytree(run0, run)
+    before = torch.load(RunFolder(run).latest_checkpoint(), weights_only=False)
+    result = train(leap(), RunFolder(run).data(), preset("tiny", iterations=3), run, resume=True)
+    folder = RunFolder(run)
+    assert [it for it, _ in folder.checkpoints()] == [0, 1, 2] and result.iterations == 3
+    assert [row["it"] for row in folder.curves()] == [0, 1, 2]
+    assert folder.manifest()["progress"]["iterations_done"] == 3
+    after = torch.load(folder.latest_checkpoint(), weights_only=False)
+    assert after["iter"] == 2
+    changed = [k for k in before["actor_state_dict"] if not torch.equal(before["actor_state_dict"][k],
+                                                                      after["actor_state_dict"][k])]
+    assert changed  # it trained on from the loaded weights
+    with pytest.raises(RunError, match="already trained 3 iterations"):
+        train(leap(), folder.data(), preset("tiny", iterations=3), run, resume=True)
+
+
+def test_resuming_with_other_settings_or_inputs_is_refused(trained):
+    run, d, _, _ = trained
+    manifest = RunFolder(run).manifest()
+    inputs = {i["name"]: i["sha256"] for i in manifest["inputs"]}
+    check_resume(manifest, hand="leap_right", task="pick", inputs=inputs, config=preset("tiny", iterations=9), run=run)
+    with pytest.raises(RunError, match=r"reward.tactile = 0.0 \(the run has 1.0\)"):
+        check_resume(manifest, hand="leap_right", task="pick", inputs=inputs, config=preset("tiny", no_tactile=True),
+                     run=run)
+    with pytest.raises(RunError, match=r"curriculum.enabled = False .*env.num_envs = 32"):
+        check_resume(manifest, hand="leap_right", task="pick", inputs=inputs,
+                     config=preset("tiny", no_curriculum=True).changed(env={"num_envs": 32}), run=run)
+    with pytest.raises(RunError, match="demonstrations changed push; added extra"):
+        check_resume(manifest, hand="leap_right", task="pick", inputs={**inputs, "push": "0" * 64, "extra": "1"},
+                     config=preset("tiny"), run=run)
+    with pytest.raises(RunError, match="already holds a teacher run: pass --resume"):
+        train(leap(), d, preset("tiny"), run)
