@@ -225,6 +225,57 @@ class Emulator(ABC):
         self.stop()
 
 
+class ZmqPushEmulator(Emulator):
+    """An emulator that PUSHes messages from ``tcp://127.0.0.1:PORT`` (option ``port``; 0 picks a free one).
+
+    Subclasses implement ``_run`` (started by `start`) and send with `_send`, which waits for a reader
+    rather than dropping a message, and gives up only when the emulator stops.
+    """
+
+    transport = "zmq"
+
+    def __init__(self, **kw: Any):
+        super().__init__(**kw)
+        self.port = int(self.options.get("port", 0))
+        self._sock: Any = None
+
+    @abstractmethod
+    def _run(self) -> None: ...
+
+    def start(self) -> str:
+        import zmq
+
+        self._sock = zmq.Context.instance().socket(zmq.PUSH)
+        self._sock.setsockopt(zmq.LINGER, 1000)
+        self._sock.setsockopt(zmq.SNDTIMEO, 100)
+        if self.port:
+            self._sock.bind(f"tcp://127.0.0.1:{self.port}")
+        else:
+            self.port = self._sock.bind_to_random_port("tcp://127.0.0.1")
+        self._start_thread(self._run)
+        return f"tcp://127.0.0.1:{self.port}"
+
+    def _send(self, payload: bytes | str) -> bool:
+        """Send one message (text goes as ASCII); False when the emulator stopped before a reader took it."""
+        import zmq
+
+        if isinstance(payload, str):
+            payload = payload.encode("ascii")
+        while not self._stop.is_set():
+            try:
+                self._sock.send(payload)
+                return True
+            except zmq.Again:
+                continue
+        return False
+
+    def stop(self) -> None:
+        self._stop_thread()
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+
 def open_pty() -> tuple[int, int, str]:
     """A raw pseudo-terminal pair: (master fd the emulator writes to, slave fd, slave path a driver opens).
 

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from t2r_toolkit.sensors.base import Driver, Emulator, SensorError
+from t2r_toolkit.sensors.base import Driver, SensorError, ZmqPushEmulator
 from t2r_toolkit.sensors.pose import _recv, _truthy, _zmq_socket, matrix_to_wxyz, wxyz_to_matrix
 from t2r_toolkit.types import HandMotionFrame
 
@@ -256,7 +256,7 @@ def sdk_line_fields(wrist: np.ndarray, nodes_op: np.ndarray, frame: str, glove_i
     return fields
 
 
-class ManusEmulator(Emulator):
+class ManusEmulator(ZmqPushEmulator):
     """A MANUS bridge stand-in: PUSH bound to ``tcp://127.0.0.1:PORT`` (``port=0``: a free one) at ~90 Hz.
 
     Streams `emulated_hand` in the public-sample convention (``frame``, default ``manus-yup-lh``):
@@ -266,12 +266,9 @@ class ManusEmulator(Emulator):
     every valid skeleton sent, in order.
     """
 
-    transport = "zmq"
-
     def __init__(self, **kw: Any):
         super().__init__(**kw)
         self.rate = self.rate or 90.0
-        self.port = int(self.options.get("port", 0))
         self.frame = str(self.options.get("frame", "manus-yup-lh"))
         self.hands = str(self.options.get("hands", "right"))
         self.ergonomics = _truthy(self.options.get("ergonomics", True))
@@ -312,30 +309,6 @@ class ManusEmulator(Emulator):
         fields[5] = "abc" if kind == 1 else "nan"
         return ",".join(fields)
 
-    def start(self) -> str:
-        import zmq
-
-        self._sock = zmq.Context.instance().socket(zmq.PUSH)
-        self._sock.setsockopt(zmq.LINGER, 1000)
-        self._sock.setsockopt(zmq.SNDTIMEO, 100)
-        if self.port:
-            self._sock.bind(f"tcp://127.0.0.1:{self.port}")
-        else:
-            self.port = self._sock.bind_to_random_port("tcp://127.0.0.1")
-        self._start_thread(self._run)
-        return f"tcp://127.0.0.1:{self.port}"
-
-    def _send(self, text: str) -> bool:
-        import zmq
-
-        while not self._stop.is_set():
-            try:
-                self._sock.send(text.encode("ascii"))
-                return True
-            except zmq.Again:
-                continue
-        return False
-
     def _run(self) -> None:
         k = 0
         next_t = time.monotonic()
@@ -356,6 +329,3 @@ class ManusEmulator(Emulator):
             next_t = max(next_t, time.monotonic() - 0.5 / self.rate)
             time.sleep(max(0.0, next_t - time.monotonic()))
 
-    def stop(self) -> None:
-        self._stop_thread()
-        self._sock.close()

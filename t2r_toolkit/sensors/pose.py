@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from t2r_toolkit.sensors.base import Driver, Emulator, SensorError
+from t2r_toolkit.sensors.base import Driver, Emulator, SensorError, ZmqPushEmulator
 from t2r_toolkit.types import ObjectPoseFrame
 
 log = logging.getLogger(__name__)
@@ -409,7 +409,7 @@ def write_pose_dir(folder: str | Path, poses: list[np.ndarray] | None = None, *,
     return out
 
 
-class PoseEmulator(Emulator):
+class PoseEmulator(ZmqPushEmulator):
     """A FoundationPose stand-in: PUSH bound to ``tcp://127.0.0.1:PORT`` (0 = a free port) at ``rate`` Hz.
 
     Sends text ``frame_id t_device m00 .. m33`` of `emulated_T_cam_obj`; options ``port`` (0),
@@ -417,27 +417,11 @@ class PoseEmulator(Emulator):
     ``sent`` lists (frame_id, T_cam_obj) of the valid frames.
     """
 
-    transport = "zmq"
-
     def __init__(self, **kw: Any):
         super().__init__(**kw)
         self.rate = self.rate or 30.0
-        self.port = int(self.options.get("port", 0))
         self.bad: dict[int, str] = dict(self.options.get("bad", {}))
         self.sent: list[tuple[int, np.ndarray]] = []
-
-    def start(self) -> str:
-        import zmq
-
-        self._sock = zmq.Context.instance().socket(zmq.PUSH)
-        self._sock.setsockopt(zmq.LINGER, 1000)
-        self._sock.setsockopt(zmq.SNDTIMEO, 100)
-        if self.port:
-            self._sock.bind(f"tcp://127.0.0.1:{self.port}")
-        else:
-            self.port = self._sock.bind_to_random_port("tcp://127.0.0.1")
-        self._start_thread(self._run)
-        return f"tcp://127.0.0.1:{self.port}"
 
     def message(self, k: int) -> bytes:
         T = emulated_T_cam_obj(k, self.rate or 30.0)
@@ -453,19 +437,12 @@ class PoseEmulator(Emulator):
         return (f"{k} {time.time()!r} " + " ".join(repr(float(v)) for v in T.ravel())).encode()
 
     def _run(self) -> None:
-        import zmq
-
         k = 0
         period = 1.0 / self.rate
         next_t = time.monotonic()
         while not self._stop.is_set() and (self.frames is None or k < self.frames):
-            msg = self.message(k)
-            while not self._stop.is_set():
-                try:
-                    self._sock.send(msg)
-                    break
-                except zmq.Again:
-                    continue
+            if not self._send(self.message(k)):
+                return
             if k not in self.bad:
                 self.sent.append((k, emulated_T_cam_obj(k, self.rate)))
             k += 1
@@ -473,11 +450,6 @@ class PoseEmulator(Emulator):
             # no burst after a wait for the first reader: a device streams at its rate, it does not catch up
             next_t = max(next_t, time.monotonic() - 0.5 / self.rate)
             time.sleep(max(0.0, next_t - time.monotonic()))
-
-    def stop(self) -> None:
-        self._stop_thread()
-        self._sock.close()
-
 
 class PoseDirEmulator(Emulator):
     """A FoundationPose run writing ``ob_in_cam/{id:06d}.txt`` at ``rate`` Hz (30) into ``folder`` (a new temp dir).
