@@ -60,7 +60,7 @@ def evaluate_all(files, spec, retargeter: str) -> dict:
     return score([evaluate_demo(f, spec, retargeter=retargeter, mode="free") for f in files])
 
 
-def train_variant(name: str, demos: Path, run: Path, iterations: int, seed: int) -> dict:
+def train_variant(name: str, demos: Path, run: Path, iterations: int, seed: int) -> None:
     from t2r_toolkit.plugins import get_plugins
     from t2r_toolkit.teacher.config import preset
     from t2r_toolkit.teacher.run import RunFolder
@@ -70,22 +70,31 @@ def train_variant(name: str, demos: Path, run: Path, iterations: int, seed: int)
     config = preset("cpu", iterations=iterations, seed=seed, **VARIANTS[name])
     folder = RunFolder(run)
     done = folder.manifest()["progress"]["iterations_done"] if folder.exists() else 0
-    if done < iterations:
-        t0 = time.monotonic()
+    if done >= iterations:
+        return
+    t0 = time.monotonic()
 
-        def progress(report):
-            if (report.iteration + 1) % 10 == 0 or report.iteration + 1 == report.total:
-                s = report.scalars
-                print(f"[{name}] it {report.iteration + 1}/{report.total} reward {s.get('reward/total', np.nan):+.3f} "
-                      f"T_f {100 * s.get('curriculum/free_fraction', 0):.0f}% {report.seconds_per_iteration:.1f} s/it",
-                      file=sys.stderr, flush=True)
+    def progress(report):
+        if (report.iteration + 1) % 10 == 0 or report.iteration + 1 == report.total:
+            s = report.scalars
+            print(f"[{name}] it {report.iteration + 1}/{report.total} reward {s.get('reward/total', np.nan):+.3f} "
+                  f"T_f {100 * s.get('curriculum/free_fraction', 0):.0f}% {report.seconds_per_iteration:.1f} s/it",
+                  file=sys.stderr, flush=True)
 
-        teach(spec, demos, out=run, config=config, task="pick", resume=folder.exists(), progress=progress)
-        print(f"[{name}] trained in {time.monotonic() - t0:.0f} s", file=sys.stderr)
-    manifest = folder.manifest()
+    teach(spec, demos, out=run, config=config, task="pick", resume=folder.exists(), progress=progress)
+    print(f"[{name}] trained in {time.monotonic() - t0:.0f} s", file=sys.stderr)
+
+
+def training_info(run: Path) -> dict:
+    """What the run folder's manifest says about its training."""
+    from t2r_toolkit.teacher.run import RunFolder
+
+    manifest = RunFolder(run).manifest()
+    settings = manifest["settings"]
     return {"iterations": manifest["progress"]["iterations_done"], "env_steps": manifest["progress"]["env_steps"],
             "wall_s": manifest["progress"]["wall_s"], "free_fraction": manifest["progress"].get("free_fraction"),
-            "settings": {"tactile": config.reward.tactile, "curriculum": config.curriculum.enabled}}
+            "settings": {"tactile": settings["reward"]["tactile"], "curriculum": settings["curriculum"]["enabled"],
+                         "num_envs": settings["env"]["num_envs"], "steps_per_env": settings["ppo"]["num_steps_per_env"]}}
 
 
 def checkpoint_curve(run: Path, reward_cfg) -> list[dict]:
@@ -172,7 +181,8 @@ def main() -> None:
         run = args.out / "runs" / name
         info = variants.get(name, {})
         if not args.eval_only:
-            info["training"] = train_variant(variant, demos, run, args.iterations, args.seed)
+            train_variant(variant, demos, run, args.iterations, args.seed)
+        info["training"] = training_info(run)
         info["teacher_free"] = evaluate_all(files, spec, f"teacher:{run}")
         info["checkpoints"] = checkpoint_curve(run, RewardConfig())
         variants[name] = info

@@ -41,6 +41,12 @@ class RewardConfig(StrictModel):
     """w_p [1/m^2]: a 5 cm object position error costs 1."""
     rotation_weight: Positive = 4.0
     """w_r [1/rad^2]: a 0.5 rad object rotation error costs 1."""
+    position_error_cap: Positive = 0.2
+    """[m] the position error saturates here (-16 per step): an object 20 cm off is lost either way, and a reset
+    that starts the hand inside the object can fling it metres away; unbounded, one such env's squared error
+    outweighs a whole batch."""
+    rotation_error_cap: Positive = 1.5708
+    """[rad] (90°) the same for rotation (-9.9 per step)."""
     transition_weight: NonNeg = 0.5
     """λΔ: weight of the contact-transition term D(Δc_H, Δc_R) against the state term D(c_H, c_R)."""
     contact_threshold: Positive = CONTACT_THRESHOLD_N

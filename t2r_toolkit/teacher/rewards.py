@@ -2,7 +2,8 @@
 
 Shapes: ``N`` environments, ``K`` tactile regions, ``A`` actuated DoF (hand joints, then the 6 floating-base joints).
 
-- ``r_obj = -w_p e_pos^2 - w_r e_rot^2``: object position error [m] and relative rotation angle [rad];
+- ``r_obj = -w_p e_pos^2 - w_r e_rot^2``: object position error [m] and relative rotation angle [rad], each
+  saturated at a cap (`RewardConfig.position_error_cap`, ``rotation_error_cap``);
 - ``r_tac = -D(c_H, c_R) - λΔ D(Δc_H, Δc_R)``, ``D(u, v) = mean_k |u_k - v_k|``, ``Δc_t = c_t - c_{t-1}``;
 - ``r_act = -Σ_i max(0, |a_i| - a_i^max)^2`` with the hand file's residual limits.
 
@@ -53,11 +54,13 @@ def quat_error_rotvec(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
 
 
 def object_reward(pos: np.ndarray, quat: np.ndarray, ref_pos: np.ndarray, ref_quat: np.ndarray,
-                  w_p: float, w_r: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(r_obj, e_pos [m], e_rot [rad])`` each (N,), from poses (N, 3) + (N, 4) against the reference."""
+                  w_p: float, w_r: float, pos_cap: float = np.inf, rot_cap: float = np.inf
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(r_obj, e_pos [m], e_rot [rad])`` each (N,), from poses (N, 3) + (N, 4) against the reference; the errors
+    enter the reward saturated at ``pos_cap`` and ``rot_cap`` (the returned errors are not)."""
     e_pos = np.linalg.norm(pos - ref_pos, axis=-1)
     e_rot = quat_angle(quat, ref_quat)
-    return -w_p * e_pos**2 - w_r * e_rot**2, e_pos, e_rot
+    return -w_p * np.minimum(e_pos, pos_cap)**2 - w_r * np.minimum(e_rot, rot_cap)**2, e_pos, e_rot
 
 
 def contact_distance(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -96,7 +99,8 @@ class RewardTerms:
 
 def reward_terms(cfg: RewardConfig, *, pos, quat, ref_pos, ref_quat, c_h, c_r, c_h_prev, c_r_prev, a,
                  a_max) -> RewardTerms:
-    r_obj, e_pos, e_rot = object_reward(pos, quat, ref_pos, ref_quat, cfg.position_weight, cfg.rotation_weight)
+    r_obj, e_pos, e_rot = object_reward(pos, quat, ref_pos, ref_quat, cfg.position_weight, cfg.rotation_weight,
+                                        cfg.position_error_cap, cfg.rotation_error_cap)
     r_tac = tactile_reward(c_h, c_r, c_h_prev, c_r_prev, cfg.transition_weight)
     r_act = action_penalty(a, a_max)
     weighted = {"object": cfg.object * r_obj, "tactile": cfg.tactile * r_tac, "action": cfg.action * r_act}

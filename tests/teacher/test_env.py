@@ -3,6 +3,8 @@ buffer, several demonstrations in one batch, and the stops on bad input."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -162,8 +164,6 @@ def test_bad_teacher_data_is_refused_before_training():
     ref = reference(T=6)
     q = ref.q_ref.copy()
     q[4, 13] = 3.0
-    from dataclasses import replace
-
     with pytest.raises(TeacherDataError, match=r"leaves the joint limits at frame 4: joint '13' = 3.0000, range "
                                                r"\[-0.4700, 2.4430\]"):
         make(data(replace(ref, q_ref=q)))
@@ -190,3 +190,31 @@ def test_random_starts_cover_the_free_prefix_while_the_curriculum_runs():
     assert T_f == 10 and starts.max() <= T_f - 3 and len(set(starts.tolist())) > 4
     env = TeacherEnv(leap(), d, cfg.changed(curriculum={"prefix_starts": 0.0}), num_envs=32, seed=0)
     assert env.episode_length_buf.numpy().max() > T_f  # anywhere in the demonstration
+
+
+def test_a_drawer_is_held_on_its_reference_opening_along_its_slide():
+    """A slide-jointed object (the drawer): its pose follows the joint axis, a guided frame sets the opening that
+    puts the body where the reference says (projected on the axis), as `Reconstructor._hold` does."""
+    import mujoco
+
+    from t2r_toolkit.sim import new_scene
+
+    scene = new_scene()
+    inst = get_task("drawer").build(scene, seed=0, randomize=False)
+    model = scene.compile()
+    md = mujoco.MjData(model)
+    mujoco.mj_forward(model, md)
+    rest = np.r_[md.xpos[model.body(inst.object_body).id], md.xquat[model.body(inst.object_body).id]]
+    axis = md.xaxis[model.joint(inst.object_joint).id]
+    T = 12
+    poses = np.tile(rest, (T, 1))
+    poses[:, :3] += np.arange(T)[:, None] * 0.005 * axis + [0, 0.003, 0]  # opening 5 mm per frame, off-axis noise
+    ref = reference("drawer", T=T, object_pose=poses)
+    d = replace(data(ref), task="drawer", object="bar")
+    env = TeacherEnv(leap(), d, CFG, num_envs=1, random_start=False, curriculum=GuidedToFree(d.lengths,
+                                                                                              CurriculumConfig(initial=0.1)))
+    for k in range(1, T - 1):
+        env.step(torch.zeros(1, 22))
+        if env.last.guided[0]:
+            np.testing.assert_allclose(env.last.object_pose[0, :3], rest[:3] + k * 0.005 * axis, atol=1e-9)
+            assert env._qpos[0, env._obj_q[0]] == pytest.approx(k * 0.005)

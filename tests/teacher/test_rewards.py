@@ -28,6 +28,9 @@ def test_object_reward_is_minus_weighted_squared_errors():
     r, e_pos, e_rot = object_reward(pos, yaw(0.5)[None], ref, yaw(0.0)[None], w_p=400.0, w_r=4.0)
     assert e_pos[0] == pytest.approx(0.05) and e_rot[0] == pytest.approx(0.5)
     assert r[0] == pytest.approx(-(400 * 0.05**2 + 4 * 0.5**2))  # = -2
+    far, e_far, _ = object_reward(np.array([[3.0, 0, 0]]), yaw(2.5)[None], ref, yaw(0.0)[None], 400.0, 4.0,
+                                  pos_cap=0.2, rot_cap=1.5)
+    assert e_far[0] == 3.0 and far[0] == pytest.approx(-(400 * 0.2**2 + 4 * 1.5**2))  # saturated, not -3600
 
 
 def test_rotation_error_is_sign_invariant_and_matches_the_rotation_vector():
