@@ -124,7 +124,8 @@ def main() -> None:
     OUT.parent.mkdir(exist_ok=True)
     OUT.write_text(json.dumps({"benchmark": "teacher_env", "hand": spec.name, "task": data.task,
                                "object": data.object, "demos": [d.name for d in data.demos],
-                               "threads": args.threads or os.cpu_count(), "cpu": platform.processor() or platform.machine(),
+                               "threads": args.threads or os.cpu_count(),
+                               "cpu": platform.processor() or platform.machine(),
                                "load_avg_at_end": os.getloadavg()[0], "results": rows}, indent=2) + "\n")
 
 

@@ -24,7 +24,6 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -94,7 +93,8 @@ def training_info(run: Path) -> dict:
     return {"iterations": manifest["progress"]["iterations_done"], "env_steps": manifest["progress"]["env_steps"],
             "wall_s": manifest["progress"]["wall_s"], "free_fraction": manifest["progress"].get("free_fraction"),
             "settings": {"tactile": settings["reward"]["tactile"], "curriculum": settings["curriculum"]["enabled"],
-                         "num_envs": settings["env"]["num_envs"], "steps_per_env": settings["ppo"]["num_steps_per_env"]}}
+                         "num_envs": settings["env"]["num_envs"],
+                         "steps_per_env": settings["ppo"]["num_steps_per_env"]}}
 
 
 def checkpoint_curve(run: Path, reward_cfg) -> list[dict]:
@@ -196,8 +196,9 @@ def main() -> None:
                                           c["episode_reward"]} for c in info.get("checkpoints", [])]
                  for name, info in variants.items()}
     last = max((c["env_steps"] for info in variants.values() for c in info.get("checkpoints", [])), default=1)
+    level = results["zero_residual_episode_reward"]
     ckpt_rows["kinematic reference (zero residual)"] = [
-        {"env_steps": x, "episode_reward (free, full reward)": results["zero_residual_episode_reward"]} for x in (0, last)]
+        {"env_steps": x, "episode_reward (free, full reward)": level} for x in (0, last)]
     for rows in train_rows.values():
         for row in rows:
             row["training reward/step"] = row.get("reward/total")

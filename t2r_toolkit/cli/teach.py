@@ -1,7 +1,8 @@
 """``t2r teach``: train one RL teacher (tactile-guided residual PPO) on a folder of demonstrations of one object.
 
     t2r teach --hand leap --task pick --demos demos/pick_cube --out runs/pick_cube --preset cpu
-    t2r teach --hand leap --task pick --demos demos/pick_cube --out runs/pick_cube --preset cpu --resume --iterations 600
+    t2r teach --hand leap --task pick --demos demos/pick_cube --out runs/pick_cube --preset cpu --resume \
+        --iterations 600
 
 Progress on stderr (one updating line on a terminal, a line every few seconds in a pipe); at the end one summary
 line on stdout, the run folder holding checkpoints, ``manifest.json``, ``curves.jsonl`` and ``rewards.png``.
@@ -42,9 +43,10 @@ class _Progress:
         filled = int(width * done / total)
         bar = "#" * filled + "-" * (width - filled)
         eta = report.seconds_per_iteration * (total - done)
-        line = (f"it {done}/{total} [{bar}] reward {s.get('reward/total', float('nan')):+.3f} = object "
-                f"{s.get('reward/object', float('nan')):+.3f} tactile {s.get('reward/tactile', float('nan')):+.3f} "
-                f"action {s.get('reward/action', float('nan')):+.3f} | T_f {100 * s.get('curriculum/free_fraction', 0):.0f}% "
+        nan = float("nan")
+        line = (f"it {done}/{total} [{bar}] reward {s.get('reward/total', nan):+.3f} = object "
+                f"{s.get('reward/object', nan):+.3f} tactile {s.get('reward/tactile', nan):+.3f} "
+                f"action {s.get('reward/action', nan):+.3f} | T_f {100 * s.get('curriculum/free_fraction', 0):.0f}% "
                 f"| {report.seconds_per_iteration:.1f} s/it, ETA {eta / 60:.1f} min")
         now = time.monotonic()
         if self.tty:
@@ -87,5 +89,6 @@ def teach(
                        progress=progress, data_progress=progress.data)
     last = result.last
     typer.echo(f"teacher {task}/{result.object} on {spec.name}: {result.iterations} iterations, "
-               f"{result.env_steps} env steps in {result.wall_s:.0f} s; last reward {last.get('reward/total', float('nan')):+.3f}"
+               f"{result.env_steps} env steps in {result.wall_s:.0f} s; "
+               f"last reward {last.get('reward/total', float('nan')):+.3f}"
                f"; checkpoint {result.checkpoint}")

@@ -61,7 +61,7 @@ class GuidedToFree:
             window.append(bool(ok))
             last = self.lengths[d] - 1
             if len(window) == window.maxlen and np.mean(window) >= self.cfg.success_rate and self.free_until[d] < last:
-                step = max(1, int(round(self.cfg.step * last)))
+                step = max(1, round(self.cfg.step * last))
                 self.free_until[d] = min(last, self.free_until[d] + step)
                 window.clear()
                 self.advances += 1

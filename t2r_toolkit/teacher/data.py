@@ -104,7 +104,8 @@ class TeacherData:
             T = d.frames
             if T < 2:
                 raise TeacherDataError(f"{d.name}: {T} frame(s); a teacher needs at least 2")
-            shapes = {"t": (d.t.shape, (T,)), "q_ref": (d.q_ref.shape, (T, dof)), "q_base_ref": (d.q_base_ref.shape, (T, 6)),
+            shapes = {"t": (d.t.shape, (T,)), "q_ref": (d.q_ref.shape, (T, dof)),
+                      "q_base_ref": (d.q_base_ref.shape, (T, 6)),
                       "object_pose": (d.object_pose.shape, (T, 7)), "human_contact": (d.human_contact.shape, (T, K))}
             for name, (got, want) in shapes.items():
                 if got != want:

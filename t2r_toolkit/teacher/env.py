@@ -155,7 +155,7 @@ class TeacherEnv(VecEnv):
         self._slide = np.zeros((D, 3, 3))  # per demo: body position at q0, joint axis, (q0, 0, 0)
         self._slide_quat = np.zeros((D, 4))
         for i, (d, m, inst) in enumerate(zip(data.demos, models, instances)):
-            pad = lambda x: np.concatenate([x, np.repeat(x[-1:], T - len(x), axis=0)])  # noqa: E731
+            pad = lambda x: np.concatenate([x, np.repeat(x[-1:], T - len(x), axis=0)])
             self._ref_q[i] = pad(d.q_full)
             self._ref_pose[i] = pad(d.object_pose)
             self._c_h[i] = pad(d.human_contact.astype(float))
@@ -314,7 +314,8 @@ class TeacherEnv(VecEnv):
         frames = self.rng.integers(0, self.lengths[d] - 1)
         cfg = self.config.curriculum
         prefix_end = np.maximum(self.curriculum.free_until[d] - cfg.min_free_frames, 0) + 1
-        in_prefix = (self.rng.random(len(ids)) < cfg.prefix_starts) & (self.curriculum.free_until[d] < self.lengths[d] - 1)
+        running = self.curriculum.free_until[d] < self.lengths[d] - 1
+        in_prefix = (self.rng.random(len(ids)) < cfg.prefix_starts) & running
         return np.where(in_prefix, self.rng.integers(0, prefix_end), frames).astype(np.int64)
 
     def _object_pose(self, ids=slice(None)) -> np.ndarray:

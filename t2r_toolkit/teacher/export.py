@@ -85,7 +85,8 @@ def teacher_reference(run: str | Path, raw, spec, *, t: np.ndarray, rate_hz: flo
     if spec.name != teacher.spec.name:
         raise T2RError(f"teacher {run} drives hand {teacher.spec.name!r}, not {spec.name!r}")
     if abs(rate_hz - teacher.data.rate_hz) > 1e-9:
-        raise T2RError(f"teacher {run} runs at {teacher.data.rate_hz:g} Hz: evaluate it with --rate {teacher.data.rate_hz:g}")
+        rate = teacher.data.rate_hz
+        raise T2RError(f"teacher {run} runs at {rate:g} Hz: evaluate it with --rate {rate:g}")
     sha = file_sha256(raw.path) if raw.path is not None and Path(raw.path).is_file() else None
     known = [d for d in teacher.data.demos if sha and d.sha256 == sha and d.frames == len(t)]
     # a training demonstration: the very reference the teacher learned residuals on; otherwise retarget it now

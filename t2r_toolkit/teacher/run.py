@@ -46,11 +46,11 @@ def code_version() -> dict:
     env = {**os.environ, "GIT_OPTIONAL_LOCKS": "0"}  # never touch the index
     try:
         commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-                                timeout=5, env=env)
+                                timeout=5, env=env, check=False)
         if commit.returncode == 0:
             out["git_commit"] = commit.stdout.strip()
             status = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                                    capture_output=True, text=True, timeout=10, env=env)
+                                    capture_output=True, text=True, timeout=10, env=env, check=False)
             out["git_dirty"] = bool(status.stdout.strip()) if status.returncode == 0 else None
     except (OSError, subprocess.TimeoutExpired):
         pass
@@ -58,18 +58,18 @@ def code_version() -> dict:
 
 
 def library_versions() -> dict:
+    from importlib.metadata import version
+
     import mujoco
     import numpy
-    import rsl_rl  # noqa: F401
     import torch
-    from importlib.metadata import version
 
     return {"torch": torch.__version__, "rsl_rl": version("rsl-rl-lib"), "mujoco": mujoco.__version__,
             "numpy": numpy.__version__}
 
 
 def _now() -> str:
-    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    return datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
 
 
 class RunFolder:

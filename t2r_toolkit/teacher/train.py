@@ -64,7 +64,6 @@ class RunWriter(LogWriter):
         self.steps_per_iteration = int(steps_per_iteration)
         self._it: int | None = None
         self._row: dict[str, float] = {}
-        self._file = open(self.run.curves_path, "a")
 
     @classmethod
     def bind(cls, run: Path, env: TeacherEnv, progress, start: int) -> None:
@@ -96,8 +95,8 @@ class RunWriter(LogWriter):
         if self._it is None or not self._row:
             return
         row = {"it": self._it, "env_steps": (self._it + 1) * self.steps_per_iteration, **self._row}
-        self._file.write(json.dumps(row) + "\n")
-        self._file.flush()
+        with open(self.run.curves_path, "a") as f:  # one line per iteration; a crash loses at most the last
+            f.write(json.dumps(row) + "\n")
         self._row = {}
 
     def save_model(self, model_path: str, it: int) -> None:
@@ -115,7 +114,6 @@ class RunWriter(LogWriter):
 
     def stop(self) -> None:
         self._flush()
-        self._file.close()
 
 
 @dataclass(frozen=True)

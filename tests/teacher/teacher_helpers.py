@@ -23,7 +23,8 @@ def leap():
 
 def rest_pose(seed: int = 0, randomize: bool = False) -> np.ndarray:
     """(7,) where the pick task puts the cube for ``seed``."""
-    return np.array(get_task("pick").build(new_scene(), object="cube", seed=seed, randomize=randomize).object.pose_world)
+    inst = get_task("pick").build(new_scene(), object="cube", seed=seed, randomize=randomize)
+    return np.array(inst.object.pose_world)
 
 
 def reference(name: str = "ref", T: int = 20, *, q_base=FAR, object_pose=None, human=None, seed: int = 0,
@@ -70,7 +71,8 @@ def write_human_demo(path: Path, *, seconds: float = 1.5, rate: float = 30.0, ob
         t0 = 1000.0
         for k in range(int(seconds * rate)):
             t = k / rate
-            close, lift = (float(np.clip(x, 0, 1)) for x in (t / (0.5 * seconds), (t - 0.6 * seconds) / (0.4 * seconds)))
+            close = float(np.clip(t / (0.5 * seconds), 0, 1))
+            lift = float(np.clip((t - 0.6 * seconds) / (0.4 * seconds), 0, 1))
             q = (1 - close) * np.asarray(style.preshape) + close * np.asarray(style.closed)
             hand.set_q(hdata, hand.coupled(q))
             mujoco.mj_kinematics(model, hdata)

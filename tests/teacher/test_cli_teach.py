@@ -1,4 +1,4 @@
-"""``t2r teach`` on demonstration files, ``t2r eval --retargeter teacher:RUN``, and demonstrations that must be refused."""
+"""``t2r teach`` on demonstration files, ``t2r eval --retargeter teacher:RUN``, demonstrations that must be refused."""
 
 from __future__ import annotations
 

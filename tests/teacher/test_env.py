@@ -154,7 +154,8 @@ def test_a_non_finite_action_or_observation_stops_naming_the_env_and_step():
     with pytest.raises(TeacherNaNError, match=r"action is not finite in env 2 \(demo 'ref', frame 1\) at step 1"):
         env.step(bad)
     env._ref_q[0, 3, 7] = np.inf  # garbage in the reference window of frames 2..4
-    with pytest.raises(TeacherNaNError, match=r"observation group 'reference' is not finite in env 0 \(demo .ref., frame 2\) at step 1 "
+    with pytest.raises(TeacherNaNError, match=r"observation group 'reference' is not finite in env 0 "
+                                              r"\(demo .ref., frame 2\) at step 1 "
                                               r"\(and 2 more envs\)"):
         env.step(torch.zeros(3, 22))
 
@@ -211,8 +212,8 @@ def test_a_drawer_is_held_on_its_reference_opening_along_its_slide():
     poses[:, :3] += np.arange(T)[:, None] * 0.005 * axis + [0, 0.003, 0]  # opening 5 mm per frame, off-axis noise
     ref = reference("drawer", T=T, object_pose=poses)
     d = replace(data(ref), task="drawer", object="bar")
-    env = TeacherEnv(leap(), d, CFG, num_envs=1, random_start=False, curriculum=GuidedToFree(d.lengths,
-                                                                                              CurriculumConfig(initial=0.1)))
+    cur = GuidedToFree(d.lengths, CurriculumConfig(initial=0.1))
+    env = TeacherEnv(leap(), d, CFG, num_envs=1, random_start=False, curriculum=cur)
     for k in range(1, T - 1):
         env.step(torch.zeros(1, 22))
         if env.last.guided[0]:

@@ -80,9 +80,9 @@ def test_reward_terms_are_weighted_and_summed():
     a_max = residual_limits(leap())
     a = np.zeros((1, A))
     a[0, 0] = 0.45
-    kw = dict(pos=np.array([[0.01, 0, 0]]), quat=yaw(0.1)[None], ref_pos=np.zeros((1, 3)), ref_quat=yaw(0)[None],
-              c_h=np.eye(K)[:1], c_r=np.zeros((1, K)), c_h_prev=np.zeros((1, K)), c_r_prev=np.zeros((1, K)),
-              a=a, a_max=a_max)
+    kw = {"pos": np.array([[0.01, 0, 0]]), "quat": yaw(0.1)[None], "ref_pos": np.zeros((1, 3)),
+          "ref_quat": yaw(0)[None], "c_h": np.eye(K)[:1], "c_r": np.zeros((1, K)), "c_h_prev": np.zeros((1, K)),
+          "c_r_prev": np.zeros((1, K)), "a": a, "a_max": a_max}
     terms = reward_terms(cfg, **kw)
     obj = -(400 * 0.01**2 + 4 * 0.1**2)
     tac = -(1 / 8) - 0.5 * (1 / 8)

@@ -56,7 +56,7 @@ def test_training_fills_the_run_folder(trained):
 
 
 def test_a_teacher_loads_its_policy_and_rolls_out_freely(trained, tmp_path):
-    run, d, _, _ = trained
+    run = trained[0]
     teacher = Teacher.load(run)
     saved = torch.load(teacher.checkpoint, weights_only=False)["actor_state_dict"]
     for k, v in teacher.actor.state_dict().items():
@@ -80,7 +80,7 @@ def test_a_teacher_loads_its_policy_and_rolls_out_freely(trained, tmp_path):
 def test_resume_continues_from_the_checkpoint(trained, tmp_path):
     import shutil
 
-    run0, d, _, _ = trained
+    run0 = trained[0]
     run = tmp_path / "run"
     shutil.copytree(run0, run)
     before = torch.load(RunFolder(run).latest_checkpoint(), weights_only=False)
