@@ -23,8 +23,9 @@ from typing import TYPE_CHECKING, Annotated, ClassVar
 
 import mujoco
 import numpy as np
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, Field, ValidationError
 
+from t2r_toolkit.config import StrictModel
 from t2r_toolkit.errors import ConfigError, T2RError, UnknownNameError
 from t2r_toolkit.tasks.objects import ObjectConfig, Piece, object_mesh
 
@@ -47,11 +48,7 @@ Range = Annotated[tuple[float, float], AfterValidator(_ordered)]
 """A closed interval ``(low, high)``, sampled uniformly; its midpoint is the nominal value."""
 
 
-class _Config(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class TableConfig(_Config):
+class TableConfig(StrictModel):
     top_z: float = 0.0
     """[m] world height of the table's top surface (the world origin sits on it by default)."""
     size_xy: tuple[float, float] = (1.0, 0.8)
@@ -61,7 +58,7 @@ class TableConfig(_Config):
     friction: float = 0.8
 
 
-class LimitsConfig(_Config):
+class LimitsConfig(StrictModel):
     """Safety limits: crossing one fails the trial (the paper's "safety stop")."""
 
     fall_below: float = 0.05
@@ -76,7 +73,7 @@ class LimitsConfig(_Config):
     """[m] the same for a hand's slide joints (a floating base's x, y, z)."""
 
 
-class TaskConfig(_Config):
+class TaskConfig(StrictModel):
     """Fields every task config has; a task's own config adds its ranges and goal."""
 
     table: TableConfig = TableConfig()

@@ -16,8 +16,9 @@ from typing import Literal
 
 import mujoco
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
+from t2r_toolkit.config import StrictModel
 from t2r_toolkit.tasks.base import (
     TASK_PREFIX,
     Goal,
@@ -41,10 +42,8 @@ _ALONG_Y = (np.sqrt(0.5), -np.sqrt(0.5), 0.0, 0.0)  # a cylinder's z axis along 
 _ALONG_X = (np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0)  # ... along x
 
 
-class HandleConfig(BaseModel):
+class HandleConfig(StrictModel):
     """A drawer handle: ``bar`` dims (radius, length, standoff), ``knob`` dims (radius, standoff) [m]."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
     kind: Literal["bar", "knob"]
     dims: tuple[float, ...]

@@ -20,8 +20,9 @@ from typing import Literal
 import mujoco
 import numpy as np
 import trimesh
-from pydantic import BaseModel, ConfigDict, field_validator, model_validator
+from pydantic import field_validator, model_validator
 
+from t2r_toolkit.config import StrictModel
 from t2r_toolkit.errors import T2RError
 
 ObjectKind = Literal["box", "cylinder", "sphere", "capsule", "mug", "bottle"]
@@ -38,10 +39,8 @@ LYING_QUAT = (np.sqrt(0.5), np.sqrt(0.5), 0.0, 0.0)
 """wxyz: +90 deg about x, laying an object's z axis along the world's -y (a capsule on its side)."""
 
 
-class ObjectConfig(BaseModel):
+class ObjectConfig(StrictModel):
     """One named object of a task (a config entry): its shape, nominal size, mass and friction."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
     kind: ObjectKind
     dims: tuple[float, ...]
