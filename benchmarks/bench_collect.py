@@ -8,7 +8,9 @@ scripted pick replayed when no synthetic pick can be made):
 
 each headless (the baseline: the loop alone) and with `CollectView` on a viser server with headless Chromium
 connected and rendering on the same cores. Reported per run: loop rate [Hz] (ticks per second from the first tick
-to the last), late (skipped) ticks, p50/p95 [ms] of every stage (read, retarget, sim, record, compute = their sum
+to the last), late (skipped) ticks and how many of them a tick computing past its period explains (the rest the
+loop's thread woke late for), the wake-up delays a separate sleeping process saw during the run (`WakeProbe`: what
+the machine does to any thread), p50/p95 [ms] of every stage (read, retarget, sim, record, compute = their sum
 per tick, compute_cpu = the tick thread's CPU time for them, viewer = one viewer update), viewer updates per
 second, the cores used during the run (this process, the browser's processes, every other process on the machine)
 and the load average before it. Other work on the same cores shows in the wall-time latencies; compute_cpu is what
@@ -109,6 +111,33 @@ def percentiles(values: list[float]) -> dict[str, float | None]:
     return {"p50": round(float(np.percentile(a, 50)), 3), "p95": round(float(np.percentile(a, 95)), 3), "n": len(a)}
 
 
+PROBE = r"""
+import json, signal, sys, time
+period, late = float(sys.argv[1]), []
+def done(*_):
+    print(json.dumps(late)); sys.exit(0)
+signal.signal(signal.SIGTERM, done)
+while True:
+    t = time.perf_counter(); time.sleep(0.002); d = time.perf_counter() - t - 0.002
+    if d > 0.005: late.append(d)
+"""
+"""A process apart from the loop's (so no GIL in common) that sleeps 2 ms at a time and notes every wake-up
+more than 5 ms late: what the machine itself does to a sleeping thread during the run."""
+
+
+class WakeProbe:
+    def __init__(self, period: float):
+        self.period = period
+        self.proc = subprocess.Popen([sys.executable, "-c", PROBE, str(period)], stdout=subprocess.PIPE, text=True)
+
+    def result(self) -> dict:
+        self.proc.send_signal(signal.SIGTERM)
+        late = np.asarray(json.loads(self.proc.communicate(timeout=10)[0] or "[]"), float)
+        return {"late_wakeups_over_5ms": len(late), "late_ms_total": round(1e3 * float(late.sum()), 1),
+                "late_ms_max": round(1e3 * float(late.max()), 1) if len(late) else 0.0,
+                "ticks_such_delays_skip": int(np.sum(np.floor(late / self.period)))}
+
+
 def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: float,
         screenshot: Path | None = None, screenshot_at: float = 5.0) -> dict:
     load = os.getloadavg()[0]
@@ -136,8 +165,10 @@ def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: f
             shooter.start()
         t0, cpu0, (busy0, _) = time.monotonic(), time.process_time(), busy_cores()
         browser0 = group_cpu_s(proc.pid) if proc is not None else 0.0
+        probe = WakeProbe(1.0 / rate)
         collector.run()
         wall = time.monotonic() - t0
+        machine_delays = probe.result()
         loop_cores = (time.process_time() - cpu0) / wall
         browser_cores = (group_cpu_s(proc.pid) - browser0) / wall if proc is not None else 0.0
         machine = (busy_cores()[0] - busy0) / wall
@@ -157,6 +188,7 @@ def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: f
         "hands": [h.label for h in collector.hands], "viewer": viewer, "target_hz": rate,
         "rate_hz": round((ticks - 1) / (collector.last_tick - collector.first_tick), 2), "ticks": ticks,
         "wall_s": round(wall, 2), "late_ticks": collector.late_ticks,
+        "late_ticks_compute": collector.late_ticks_compute, "machine_wake_delays": machine_delays,
         "latency_ms": {s: percentiles(timings[s]) for s in STAGES},
         "viewer_updates_per_s": round(views[0].updates / wall, 1) if views else None,
         "cpu_cores_used": cores,
@@ -225,7 +257,8 @@ def main() -> None:
                     r["config"], r["repeat"] = name, repeat
                     runs.append(r)
                     lat = r["latency_ms"]
-                    print(f"{name:5s} viewer={viewer!s:5s} {r['rate_hz']:6.1f} Hz  late {r['late_ticks']:4d}  "
+                    print(f"{name:5s} viewer={viewer!s:5s} {r['rate_hz']:6.1f} Hz  late {r['late_ticks']:4d} "
+                          f"(compute {r['late_ticks_compute']}, probe {r['machine_wake_delays']})  "
                           + "  ".join(f"{s} {lat[s]['p50']}/{lat[s]['p95']}" for s in STAGES if lat[s]["n"])
                           + f"  cores {r['cpu_cores_used']}  load {r['load_average_before']}", flush=True)
         shot = None

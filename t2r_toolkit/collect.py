@@ -11,6 +11,8 @@ Threads, so that nothing slow stalls the tick:
 - the tick (the caller of `Collector.run`), at a fixed rate (60 Hz by default): take the newest frames, retarget
   each hand, step each hand's `Reconstructor` (tracked mode) with the object pose held at the tick time, publish a
   `LiveState` snapshot and queue the tick's records;
+- one per hand: its retargeter (`RetargetWorker`); the tick waits at most half a period for a frame's target, so
+  an IK cold start (40-80 ms) is used a few ticks later instead of stalling them;
 - the recorder: writes the queue into the episode's MCAP (`DemoWriter`), so a slow disk delays only the file;
 - the viewer (`t2r_toolkit.collect_view`), at its own rate from the newest snapshot: a slow browser gets fewer
   frames, the tick never waits for it.
@@ -24,6 +26,7 @@ offline `Reconstructor` fed the recorded targets, poses and dt reproduces the re
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import queue
@@ -93,6 +96,9 @@ class CollectOptions:
     """Show the object where it was this long ago, interpolated between tracker samples; 0 holds the newest."""
     keep_timings: bool = False
     """Keep every tick's latencies (for benchmarks); otherwise only a window for the percentiles."""
+    retarget_budget_s: float | None = None
+    """How long a tick waits for the retargeters' result of its frame [s]; None: half the tick period. A frame
+    that takes longer (an IK cold start) is used by a later tick."""
     switch_interval_s: float | None = 0.0005
     """Python's thread switch interval while the loop runs (default 5 ms): MuJoCo releases the GIL in every
     physics step, and taking it back from the viewer thread may otherwise cost up to 5 ms per step. None keeps it."""
@@ -249,8 +255,70 @@ class LiveTouch:
 
 
 # -- hands ------------------------------------------------------------------------------------------------
+class RetargetWorker:
+    """Runs one hand's retargeter on its own thread, so that a slow frame never holds up a tick.
+
+    The tick hands over the newest hand frame (`submit`: a frame still waiting is replaced, never queued) and takes
+    the result (`take`), waiting for it at most until a deadline, and only for a frame the worker could start at
+    once: a warm IK frame (about 1 ms on LEAP) lands in the tick that submitted it; a slow one (a cold start, 40-80
+    ms on the first frame and on re-acquisition) lands in a later tick, and the ticks meanwhile go on with the last
+    target. An exception raised by the retargeter is re-raised by `take` on the tick's thread."""
+
+    def __init__(self, name: str, push: Callable[[HandMotionFrame], Any]):
+        self._push = push
+        self._cond = threading.Condition()
+        self._job: HandMotionFrame | None = None
+        self._busy = False
+        self._fresh = False
+        """The job waiting was submitted to an idle worker (the tick may wait for it)."""
+        self._result: tuple[bool, Any] | None = None
+        self._stop = False
+        self._thread = threading.Thread(target=self._run, name=f"retarget {name}", daemon=True)
+        self._thread.start()
+
+    def submit(self, frame: HandMotionFrame) -> None:
+        with self._cond:
+            self._fresh = not self._busy
+            self._job = frame
+            self._cond.notify_all()
+
+    def take(self, deadline: float) -> tuple[bool, Any] | None:
+        """``(ok, target or exception)`` of the newest finished frame, or None; waits until ``deadline``
+        (`time.perf_counter`) for a frame submitted to an idle worker."""
+        with self._cond:
+            while self._fresh and self._result is None:
+                left = deadline - time.perf_counter()
+                if left <= 0 or not self._cond.wait(left):
+                    break
+            result, self._result = self._result, None
+            return result
+
+    def stop(self) -> None:
+        with self._cond:
+            self._stop = True
+            self._cond.notify_all()
+        self._thread.join(timeout=2.0)
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while self._job is None and not self._stop:
+                    self._cond.wait()
+                if self._stop:
+                    return
+                frame, self._job, self._busy = self._job, None, True
+            try:
+                result = (True, self._push(frame))
+            except Exception as exc:  # noqa: BLE001 - handed to the tick, which decides
+                result = (False, exc)
+            with self._cond:
+                self._result, self._busy, self._fresh = result, False, False
+                self._cond.notify_all()
+
+
 class HandSim:
-    """One target hand: its retargeter and its own simulation of the task scene (tracked object)."""
+    """One target hand: its retargeter (on a `RetargetWorker`) and its own simulation of the task scene (tracked
+    object)."""
 
     def __init__(self, label: str, spec: HandSpec, retargeter, build_task: Callable):
         self.label, self.spec, self.retargeter = label, spec, retargeter
@@ -260,14 +328,24 @@ class HandSim:
         self.target = None
         self.state: ContactState | None = None
         self.errors: dict[str, int] = {}
+        self.worker = RetargetWorker(label, retargeter.push)
 
-    def push(self, frame: HandMotionFrame) -> None:
+    def submit(self, frame: HandMotionFrame) -> None:
+        self.worker.submit(frame)
+
+    def take(self, deadline: float) -> None:
+        """Adopt the worker's newest target, if one is ready by ``deadline``."""
         from t2r_toolkit.keypoint_checks import KeypointError
 
-        try:
-            target = self.retargeter.push(frame)
-        except KeypointError as exc:  # a systematic input mistake: shown and counted, the last target held
-            reason = str(exc)
+        result = self.worker.take(deadline)
+        if result is None:
+            return
+        ok, target = result
+        if not ok:
+            if not isinstance(target, KeypointError):
+                raise target
+            # a systematic input mistake: shown and counted, the last target held
+            reason = str(target)
             if reason not in self.errors:
                 log.warning("%s: %s", self.label, reason)
             self.errors[reason] = self.errors.get(reason, 0) + 1
@@ -515,6 +593,7 @@ class Collector:
             raise T2RError("give at least one --source")
         self.options = opt = options
         self.period = 1.0 / opt.rate_hz
+        self.retarget_budget = 0.5 * self.period if opt.retarget_budget_s is None else opt.retarget_budget_s
         plugins = get_plugins()
         specs = [plugins.hands.get(name) for name in opt.hands]
         sides = {s.side for s in specs}
@@ -542,6 +621,10 @@ class Collector:
         self.on_summary: Callable[[EpisodeSummary], None] | None = None
         self.tick_count = 0
         self.late_ticks = 0
+        """Ticks skipped because the loop was late by whole periods ..."""
+        self.late_ticks_compute = 0
+        """... of which a tick that computed past its period explains this many (the rest: the tick thread woke
+        late, another process or the machine having the core)."""
         self.first_tick = self.last_tick = math.nan
         """`time.monotonic` of the first and the latest tick."""
         self.tick_times: deque = deque(maxlen=int(2 * opt.rate_hz) + 2)
@@ -664,10 +747,14 @@ class Collector:
             self._viewer.start()
         if opt.auto_start:
             self.request("start")
-        k, last_k = 0, -1
+        k, last_k, ended = 0, -1, start
         interval = sys.getswitchinterval()
         if opt.switch_interval_s is not None:
             sys.setswitchinterval(opt.switch_interval_s)
+        # the setup's objects (models, modules, the synthetic demonstration) never become garbage: leave them out
+        # of every collection, which would otherwise walk them all in a 10-30 ms pause now and then
+        gc.collect()
+        gc.freeze()
         try:
             while not self._stop.is_set():
                 now = time.monotonic()
@@ -676,15 +763,21 @@ class Collector:
                     time.sleep(min(wait, 0.05))  # a plain sleep: a signal handler runs at once
                     continue
                 behind = int(-wait / self.period)
-                if behind:  # a tick ran long: skip the ticks missed, keep the schedule
+                if behind:  # late by whole periods: skip the ticks missed, keep the schedule
                     self.late_ticks += behind
+                    # those the last tick's own overrun explains; the rest the thread woke late for (another
+                    # process, or the machine, had the core)
+                    overrun = ended - (start + k * self.period)  # a skipped tick's whole slot went to the last one
+                    self.late_ticks_compute += min(behind, max(0, int(overrun / self.period)))
                     k += behind
                 self._tick(now, (k - last_k) * self.period if last_k >= 0 else self.period)
+                ended = time.monotonic()
                 last_k, k = k, k + 1
                 if all(s.ended for s in self.sources):
                     self.stop("sources ended")
         finally:
             sys.setswitchinterval(interval)
+            gc.unfreeze()
             self._finish()
         return self.summaries
 
@@ -696,6 +789,8 @@ class Collector:
             self._decide(True)  # an undecided episode is kept: its file is already whole
         for s in self.sources:
             s.request_stop()
+        for h in self.hands:
+            h.worker.stop()
         if self._viewer is not None:
             self._viewer.stop()
         for s in self.sources:
@@ -717,15 +812,19 @@ class Collector:
             self._last_glove, self._human9 = glove_key, self.touch.update(glove.taxels)
         human9 = self._human9
         t1 = time.perf_counter()
-        # retarget: only a new hand frame (retargeting one frame twice would only filter it again)
+        # retarget: only a new hand frame (retargeting one frame twice would only filter it again), every hand on
+        # its own worker; a result not ready within the budget (a cold start) is taken in a later tick
         if hand_frame is not None and key != self._last_hand:
             self._last_hand = key
             if hand_frame.side == self.side:
                 for h in self.hands:
-                    h.push(hand_frame)
+                    h.submit(hand_frame)
             elif not self._other_side:
                 log.warning("hand motion of the %s hand ignored: the hands are %s hands", hand_frame.side, self.side)
                 self._other_side += 1
+        deadline = t1 + self.retarget_budget
+        for h in self.hands:
+            h.take(deadline)
         t2 = time.perf_counter()
         # sim: a new episode resets every hand onto this tick's targets, so that the file replays exactly
         ep = self._episode
@@ -979,6 +1078,7 @@ class Collector:
         ep = self._episode
         return {"rate_hz": rate, "target_hz": self.options.rate_hz, "ticks": self.tick_count,
                 "latency_ms": self.timings.percentiles(), "dropped": self._dropped(), "late_ticks": self.late_ticks,
+                "late_ticks_compute": self.late_ticks_compute,
                 "streams": streams, "episode": self.episode_state,
                 "episode_s": None if ep is None else now - ep.started, "touch": self.touch.source,
                 "kept": sum(1 for s in self.summaries if s.kept), "recorder_backlog": self.recorder.backlog_max,

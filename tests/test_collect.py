@@ -247,3 +247,42 @@ def test_a_signal_finalises_the_open_episode(pick, tmp_path, sig):
     if sig == signal.SIGTERM:
         assert "viewer: http://127.0.0.1:" in err
 
+
+
+def test_retarget_worker_never_holds_a_tick_for_a_slow_frame():
+    """A fast frame's target lands within the deadline; a slow one (a cold start) does not hold the caller past it,
+    lands later, and only the newest of the frames submitted meanwhile is retargeted; errors reach the caller.
+    (Bounds are loose: this machine's host sometimes takes a core away for 100+ ms.)"""
+    from t2r_toolkit.collect import RetargetWorker
+
+    seen = []
+
+    def push(frame):
+        seen.append(frame)
+        if frame == "bad":
+            raise ValueError("bad frame")
+        time.sleep(1.0 if frame == "slow" else 0.001)
+        return f"target {frame}"
+
+    worker = RetargetWorker("test", push)
+    try:
+        worker.submit("fast")
+        assert worker.take(time.perf_counter() + 5.0) == (True, "target fast")
+        t0 = time.perf_counter()
+        worker.submit("slow")
+        assert worker.take(t0 + 0.02) is None
+        for frame in ("a", "b", "c"):  # the worker is busy: each replaces the last, and the caller does not wait
+            worker.submit(frame)
+            assert worker.take(time.perf_counter() + 5.0) is None
+        assert time.perf_counter() - t0 < 0.5
+        results = []
+        while time.perf_counter() - t0 < 10 and (True, "target c") not in results:
+            results.append(worker.take(time.perf_counter()))
+            time.sleep(0.005)
+        assert [r for r in results if r] == [(True, "target slow"), (True, "target c")]
+        assert seen == ["fast", "slow", "c"]
+        worker.submit("bad")
+        ok, exc = worker.take(time.perf_counter() + 5.0)
+        assert not ok and isinstance(exc, ValueError)
+    finally:
+        worker.stop()
