@@ -232,6 +232,10 @@ def root_pose_from_base_joints(q_base: np.ndarray, T_root0: np.ndarray) -> np.nd
 
 
 # -- mink pieces --------------------------------------------------------------------------------------
+_UNBOUNDED_BELOW = np.full(256, -1e30)
+"""Lower bounds of the collision rows (one-sided), sliced instead of allocated per QP."""
+
+
 class KeypointTask(mink.Task):
     """Position targets for n frames in one task (k = 3n): the same QP terms as n mink `FrameTask`s with
     ``orientation_cost=0`` and these position costs (the error is taken in the world frame instead of each
@@ -264,10 +268,17 @@ class KeypointTask(mink.Task):
 
     def compute_qp_residual(self, configuration: mink.Configuration) -> tuple[np.ndarray, np.ndarray, float]:
         """mink's weighted residual (``Task._weighted_residual`` with gain 1), error and Jacobian in one pass."""
+        weighted_error, mu = self.compute_qp_error(configuration)
+        return self.weighted_jacobian(configuration), weighted_error, mu
+
+    def compute_qp_error(self, configuration: mink.Configuration) -> tuple[np.ndarray, float]:
+        """The weighted error and LM term of `compute_qp_residual` alone (a trial step needs only its cost)."""
         self.last_error = (self.positions(configuration.data) - self.targets).reshape(-1)
         weighted_error = -self.cost * self.last_error
-        weighted_jacobian = self.cost[:, None] * self.compute_jacobian(configuration)
-        return weighted_jacobian, weighted_error, self.lm_damping * float(weighted_error @ weighted_error)
+        return weighted_error, self.lm_damping * float(weighted_error @ weighted_error)
+
+    def weighted_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
+        return self.cost[:, None] * self.compute_jacobian(configuration)
 
     def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
         model, data, jac = self.model, configuration.data, self._jac
@@ -921,7 +932,7 @@ class KinematicReference:
             err = np.sqrt(np.einsum("ij,ij->i", self._keypoint_error, self._keypoint_error))
         if self.floating:
             base_pose = matrix_to_pose(_body_matrix(data, self.hand.base_body_id))
-        error = float(np.max(err[self._error_rows])) if len(self._error_rows) else 0.0
+        error = float(err[self._error_rows].max()) if len(self._error_rows) else 0.0
         rows = self.collision.last_rows if self.collision is not None else 0
         return StepResult(q=q.copy(), q_base=q_base, base_pose=base_pose, iterations=done, error_m=error,
                           ik_ms=1e3 * (time.perf_counter() - t0), collision_rows=rows, pinch=pinch)
@@ -930,12 +941,17 @@ class KinematicReference:
         """The IK objective now: the sum of squared weighted task errors."""
         return self._residual()[3]
 
-    def _residual(self) -> tuple[np.ndarray, np.ndarray, float, float, np.ndarray | None]:
+    def _residual(self, jacobian: bool = True) -> tuple[np.ndarray | None, np.ndarray, float, float, np.ndarray | None]:
         """Stacked weighted task Jacobians W and errors e (mink's), their LM term, the objective, and the keypoint
-        errors (n, 3) [m], at the current configuration."""
+        errors (n, 3) [m], at the current configuration. With one fused keypoint task and ``jacobian=False``, W is
+        None (`_with_jacobian` adds it while the configuration has not moved): a trial step needs only its cost,
+        and the Jacobian is the larger part of a residual."""
         conf = self.configuration
         self._aim_frame_tasks()
-        if len(self.tasks) == 1:
+        if len(self.tasks) == 1 and not jacobian and isinstance(self.tasks[0], KeypointTask):
+            e, mu = self.tasks[0].compute_qp_error(conf)
+            W = None
+        elif len(self.tasks) == 1:
             W, e, mu = self.tasks[0].compute_qp_residual(conf)
         else:
             Ws, es, mu = [], [], 0.0
@@ -956,6 +972,12 @@ class KinematicReference:
             kp_error = self.keypoint_positions() - self._targets
         self._keypoint_error = kp_error
         return W, e, mu, cost, kp_error
+
+    def _with_jacobian(self, res: tuple) -> tuple:
+        """``res`` of `_residual` with its Jacobian, computed now if it was left out (at the same configuration)."""
+        if res[0] is not None:
+            return res
+        return (self.tasks[0].weighted_jacobian(self.configuration), *res[1:])
 
     def objective(self) -> tuple[np.ndarray, np.ndarray]:
         """(H, c) of one IK step at the current configuration, as ``mink.build_ik`` assembles them (stacked weighted
@@ -981,7 +1003,7 @@ class KinematicReference:
         until the joints have moved ``REDETECT_STEP`` (``redetect``: found anew every iteration).
         Stops early when the keypoints are within ``tolerance_m``, or an iteration gains less than ``converged``."""
         data, opt, model = self.configuration.data, self.options, self.model
-        res = self._residual()
+        res = self._residual(jacobian=False)
         cost = res[3]
         self._pressed = False
         """Whether the last accepted step left a pair at its minimum distance (then worth a check for penetration)."""
@@ -997,17 +1019,18 @@ class KinematicReference:
         for done in range(1, n + 1):
             if G is not None and done > 1:
                 mujoco.mj_differentiatePos(model, moved, 1.0, q_first, data.qpos)
-                if redetect or np.max(np.abs(moved)) > REDETECT_STEP:
+                if redetect or np.abs(moved).max() > REDETECT_STEP:
                     G, h0, dist0 = self._collision_rows()
                     q_first[:] = data.qpos
                     h, dist = h0, dist0
                 else:
                     h, dist = h0 - G @ moved, dist0 - G @ moved
+            res = self._with_jacobian(res)
             dq = self._qp_step(*self._hessian(*res[:3]), G, h)
             saved = data.qpos.copy()
             mujoco.mj_integratePos(model, data.qpos, dq, 1.0)
             self.configuration.update()
-            trial = self._residual()
+            trial = self._residual(jacobian=False)
             if trial[3] > cost * (1 + 1e-9) + 1e-15:
                 # a worse objective is worth it only to get out of a penetration, and only if it really does
                 depth = -float(dist.min()) if dist is not None and len(dist) else 0.0
@@ -1019,9 +1042,9 @@ class KinematicReference:
                     continue
             gain, cost, res = cost - trial[3], trial[3], trial
             if dist is not None and len(dist):  # a pair ends (by the rows) at or inside its minimum distance
-                self._pressed = bool(np.min(dist - G @ dq) < self.options.collision_min_distance_m + 5e-4)
+                self._pressed = bool((dist - G @ dq).min() < self.options.collision_min_distance_m + 5e-4)
             self._lm = max(self._lm * 0.5, opt.damping)
-            if np.max(np.abs(dq)) < opt.step_tolerance or gain < opt.converged * (cost + gain) \
+            if np.abs(dq).max() < opt.step_tolerance or gain < opt.converged * (cost + gain) \
                     or self._close_enough():
                 break
         return done
@@ -1031,7 +1054,7 @@ class KinematicReference:
         e = self._keypoint_error
         if e is None:
             return False
-        return bool(np.max(np.einsum("ij,ij->i", e, e)[self._weighted_rows]) < self.options.tolerance_m ** 2)
+        return bool(np.einsum("ij,ij->i", e, e)[self._weighted_rows].max() < self.options.tolerance_m ** 2)
 
     def _cold_solve(self, targets: np.ndarray) -> int:
         """Solve from several seeds (the current pose, mid-range, random) and keep each finger's joints from the seed
@@ -1124,7 +1147,8 @@ class KinematicReference:
     def _qp_step(self, H: np.ndarray, c: np.ndarray, G: np.ndarray | None, h: np.ndarray | None) -> np.ndarray:
         lo, hi = self.bounds()
         if G is not None and len(h):
-            lower = np.concatenate([lo, np.full(len(h), -1e30)])
+            lower = np.concatenate([lo, _UNBOUNDED_BELOW[:len(h)] if len(h) <= len(_UNBOUNDED_BELOW)
+                                    else np.full(len(h), -1e30)])
             x, _, exitflag, _ = daqp.solve(H, c, G, np.concatenate([hi, h]), lower)
             if exitflag >= 1:
                 return np.asarray(x)
