@@ -90,7 +90,8 @@ class Reconstructor:
         self._obj_qadr, self._obj_dadr = int(joint.qposadr[0]), int(joint.dofadr[0])
         self._obj_body = self.model.body(self.instance.object_body).id
         self._base_dof = self.model.jnt_dofadr[self.model.joint(ROBOT_PREFIX + "base_x").id]
-        self.tracker = self.instance.tracker(self.model, hands=(ROBOT_PREFIX,)) if track_task else None
+        self.track_task = track_task
+        self.tracker = self._new_tracker()
         self.t = 0.0
 
     def reset(self, q: np.ndarray, q_base: np.ndarray, object_pose: np.ndarray | None = None) -> None:
@@ -102,9 +103,14 @@ class Reconstructor:
         if object_pose is not None:
             self._hold(object_pose)
         mujoco.mj_forward(self.model, self.data)
-        if self.tracker is not None:
-            self.tracker = self.instance.tracker(self.model, hands=(ROBOT_PREFIX,))
+        self.tracker = self._new_tracker()
         self.t = 0.0
+
+    def _new_tracker(self):
+        """The task's tracker, or None; in tracked mode without the checks a forced object makes meaningless."""
+        if not self.track_task:
+            return None
+        return self.instance.tracker(self.model, hands=(ROBOT_PREFIX,), object_tracked=self.mode == "tracked")
 
     def _hold(self, pose: np.ndarray) -> None:
         """Put the object on ``pose`` (7,) with zero velocity (free joint), or its slide at the projected opening."""

@@ -168,13 +168,17 @@ class TaskInstance:
     success_level: float
     tracker_type: type[TaskTracker] = field(repr=False)
 
-    def tracker(self, model: mujoco.MjModel, *, hands: Sequence[str] | None = None) -> TaskTracker:
+    def tracker(self, model: mujoco.MjModel, *, hands: Sequence[str] | None = None,
+                object_tracked: bool = False) -> TaskTracker:
         """A fresh tracker for a compiled scene that contains this instance.
 
         ``hands``: the name prefixes of the hands in the scene (``("leap/",)``) for the hand checks (penetration,
         force, joint limits, reach, release); ``None`` counts every body not named ``task/...`` as a hand.
+        ``object_tracked``: the object is put on a tracked pose every step (see `TaskTracker.object_tracked`).
         """
-        return self.tracker_type(self, model, hands=hands)
+        tracker = self.tracker_type(self, model, hands=hands)
+        tracker.object_tracked = object_tracked
+        return tracker
 
     def object_mesh(self) -> trimesh.Trimesh:
         """The object as a mesh [m] in the frame of `object_body`."""

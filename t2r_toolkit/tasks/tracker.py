@@ -42,6 +42,12 @@ class TaskStatus:
 class TaskTracker(ABC):
     """Follows one trial of a `TaskInstance` in a compiled scene."""
 
+    object_tracked: bool = False
+    """The object is put on a tracked pose every step (reconstruction in tracked mode, the live loop): its fall is
+    the tracker's and the forces on it are the constraint solver pushing the hand out of an object forced into
+    it (thousands of newtons), so neither is checked; the hand's penetration of fixtures and its joint limits
+    still are."""
+
     def __init__(self, instance: TaskInstance, model: mujoco.MjModel, *, hands: Sequence[str] | None = None):
         from t2r_toolkit.tasks.base import TASK_PREFIX
 
@@ -174,7 +180,7 @@ class TaskTracker(ABC):
     # -- the shared failure checks -------------------------------------------------------------------------
     def _check_safety(self, model: mujoco.MjModel, data: mujoco.MjData) -> str | None:
         lim = self.instance.limits
-        if self.free_object:
+        if self.free_object and not self.object_tracked:
             z = data.xpos[self.object_body_id, 2]
             if z < lim.fall_z:
                 return f"object dropped: it fell off the table (centre at z = {z:.3f} m)"
@@ -186,7 +192,8 @@ class TaskTracker(ABC):
                 g1, g2 = data.contact.geom[i]
                 return (f"safety stop: {model.geom(int(g1)).name!r} penetrates {model.geom(int(g2)).name!r} by "
                         f"{depth * 1000:.1f} mm (limit {lim.max_penetration * 1000:.1f} mm)")
-        for i in self._pairs(data, self.hand_geom_mask, ~self.hand_geom_mask):
+        other = ~self.hand_geom_mask & ~self.object_geom_mask if self.object_tracked else ~self.hand_geom_mask
+        for i in self._pairs(data, self.hand_geom_mask, other):
             if data.contact.efc_address[i] < 0:
                 continue
             mujoco.mj_contactForce(model, data, int(i), self._force)

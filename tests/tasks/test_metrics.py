@@ -317,6 +317,23 @@ def test_contact_force_above_the_limit_is_a_safety_stop():
     assert "contact force" in tr.tracker.failed() and "'probe/tip'" in tr.tracker.failed()
 
 
+def test_a_tracked_object_is_not_checked_for_forces_or_falls():
+    """With the object put on a tracked pose every step, the forces on it and its height are the tracker's, not
+    physics': only the hand's own checks (here: pushing into the table) still stop the trial."""
+    task = get_task("pick").configured(limits={"max_contact_force": 2.0})
+    tr = Trial("pick", task=task)
+    tr.tracker = tr.inst.tracker(tr.model, hands=("probe/",), object_tracked=True)
+    p0 = tr.pose0[:3]
+    tr.set(p0, probe=beside(p0, 0.03))
+    tr.data.xfrc_applied[tr.model.body("probe/base").id, 0] = 20.0
+    tr.update()
+    assert tr.tracker.failed() is None  # the shove that stops an untracked trial above
+    tr.set((p0[0], p0[1], -1.0))  # a tracker pose below the floor
+    assert tr.tracker.failed() is None
+    tr.set(p0, probe=(0.2, 0.2, PROBE_R - 0.008))
+    assert "penetrates" in tr.tracker.failed()
+
+
 def test_hand_joint_outside_its_range_is_a_safety_stop():
     tr = Trial("pick")
     tr.set(probe=(0.2, 0.2, 1.003))  # 3 mm past the +1 m limit: within the 5 mm tolerance
