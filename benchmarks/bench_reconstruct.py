@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 from t2r_toolkit.demo import read_demo
-from t2r_toolkit.evaluate import _scene_builder
+from t2r_toolkit.evaluate import scene_builder
 from t2r_toolkit.plugins import get_plugins
 from t2r_toolkit.reconstruct import Reconstructor
 from t2r_toolkit.retarget import retarget_keypoints
@@ -54,7 +54,7 @@ def main() -> None:
         ref = retarget_keypoints(spec, demo["/human/keypoints"].data[valid], wrist=demo["/human/wrist"].data[valid],
                                  t=demo["/human/keypoints"].t[valid])
         t = ref.t - ref.t[0]
-        rec = Reconstructor(spec, _scene_builder(raw), track_task=False)
+        rec = Reconstructor(spec, scene_builder(raw), track_task=False)
         row = {}
         for ts in TIMESTEPS:
             rec.model.opt.timestep = ts

@@ -59,7 +59,7 @@ class DemoEvaluation:
     regions: tuple[str, ...] = ()
 
 
-def _scene_builder(demo: Demo) -> Callable:
+def scene_builder(demo: Demo) -> Callable:
     from t2r_toolkit.tasks.base import get_task
 
     meta = demo.metadata
@@ -71,7 +71,7 @@ def _scene_builder(demo: Demo) -> Callable:
     return lambda scene: task.build(scene, object=obj, seed=seed, randomize=randomize)
 
 
-def _hold(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
+def zero_order_hold(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Zero-order hold of ``values`` (N, ...) sampled at ``t_src`` onto ``t``; before the first sample: the first."""
     order = np.argsort(t_src, kind="stable")
     idx = np.clip(np.searchsorted(t_src[order], t, side="right") - 1, 0, len(order) - 1)
@@ -103,7 +103,7 @@ def _real_contacts(demo: Demo, spec: HandSpec, t: np.ndarray) -> np.ndarray | No
         tw = found["twintac"]
         quiet = tw.data[tw.t - tw.t.min() <= ROBOT_CALIBRATION_S].astype(float)
         thresholds = calibrate_robot_thresholds(quiet)
-    held = {scheme: _hold(s.t, s.data.astype(float), t) for scheme, s in found.items()}
+    held = {scheme: zero_order_hold(s.t, s.data.astype(float), t) for scheme, s in found.items()}
     return robot_contacts(spec, held.get("twintac"), held.get("fsr"), thresholds)
 
 
@@ -140,11 +140,11 @@ def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = 
         ref = teacher_reference(teacher, raw, spec, t=t, rate_hz=rate_hz)
     poses = demo["/object/pose"].data[valid].astype(float)
     # the task metric means nothing while the object follows its tracked pose: track it only in free mode
-    rec = Reconstructor(spec, _scene_builder(raw), mode=mode, threshold=threshold, track_task=mode != "tracked")
+    rec = Reconstructor(spec, scene_builder(raw), mode=mode, threshold=threshold, track_task=mode != "tracked")
     out: Reconstruction = rec.run(t - t[0], ref.q, ref.q_base, poses)
     # binarise at the glove's own rate (its thresholds are calibrated over frames of that rate), then hold
     touch = human_touch(raw)
-    human = align_to_hand(_hold(touch.t, touch.contact, t), spec)
+    human = align_to_hand(zero_order_hold(touch.t, touch.contact, t), spec)
     preference = evaluate_contacts(out.contact, human, t)
     real = _real_contacts(raw, spec, t)
     fidelity = None if real is None else evaluate_contacts(out.contact, real, t)

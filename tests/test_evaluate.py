@@ -10,7 +10,7 @@ import pytest
 from conftest import run_t2r
 from t2r_toolkit.contacts import evaluate_contacts
 from t2r_toolkit.demo import DemoWriter, read_demo
-from t2r_toolkit.evaluate import _hold, evaluate_demo, summary_rows
+from t2r_toolkit.evaluate import evaluate_demo, summary_rows, zero_order_hold
 from t2r_toolkit.plugins import get_plugins
 from t2r_toolkit.sensors.robot_tactile import align_to_hand
 from t2r_toolkit.touch import human_touch
@@ -34,7 +34,7 @@ def test_preference_alignment_matches_the_parts(pick_demo):
     # the human side is the demo's own touch, binarised at the glove rate and held onto the eval clock
     touch = human_touch(read_demo(pick_demo))
     t_abs = ev.t + ev.t_start
-    np.testing.assert_array_equal(ev.human, align_to_hand(_hold(touch.t, touch.contact, t_abs), spec))
+    np.testing.assert_array_equal(ev.human, align_to_hand(zero_order_hold(touch.t, touch.contact, t_abs), spec))
     assert ev.human.any(), "a pinch demo must carry human touch"
     # the counts are exactly those of the two timelines
     again = evaluate_contacts(ev.robot, ev.human, ev.t)
