@@ -232,6 +232,8 @@ def root_pose_from_base_joints(q_base: np.ndarray, T_root0: np.ndarray) -> np.nd
 
 
 # -- mink pieces --------------------------------------------------------------------------------------
+_FRICTIONLESS = int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)
+"""As a plain int: comparing an array with the enum converts element by element (~30 us a call)."""
 _UNBOUNDED_BELOW = np.full(256, -1e30)
 """Lower bounds of the collision rows (one-sided), sliced instead of allocated per QP."""
 
@@ -314,6 +316,10 @@ class ContactAvoidanceLimit(mink.Limit):
         self.min_distance = np.asarray(min_distance, float)
         """(ngeom,) [m]: a pair keeps the larger of its two geoms' values."""
         self.ignore_keys = np.array(sorted(a * model.ngeom + b for a, b in ignore), int)
+        self._ignored = np.zeros((model.ngeom, model.ngeom), bool)
+        """ignored[a, b]: the pair is ignored (both orders; a table lookup, np.isin costs ~20 us a call)."""
+        for a, b in ignore:
+            self._ignored[a, b] = self._ignored[b, a] = True
         self.last_rows = 0
         self.last_dist = np.zeros(0)
         self._none = (np.zeros((0, 2), int), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
@@ -341,7 +347,7 @@ class ContactAvoidanceLimit(mink.Limit):
         con = data.contact
         geom, dist, pos, normal = con.geom, con.dist, con.pos, con.frame[:, :3]
         if len(self.ignore_keys):
-            keep = ~np.isin(geom.min(axis=1) * self.model.ngeom + geom.max(axis=1), self.ignore_keys)
+            keep = ~self._ignored[geom[:, 0], geom[:, 1]]
             geom, dist, pos, normal = geom[keep], dist[keep], pos[keep], normal[keep]
         return geom, dist, pos, normal
 
@@ -367,12 +373,12 @@ class ContactAvoidanceLimit(mink.Limit):
             mujoco.mj_collision(model, data)
             mujoco.mj_makeConstraint(model, data)
             nefc = data.nefc
-            sel = np.nonzero(data.efc_type[:nefc] == mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)[0]
+            sel = np.nonzero(data.efc_type[:nefc] == _FRICTIONLESS)[0]
             geoms = data.contact.geom[data.efc_id[sel]] if len(sel) else self._none[0]
             dist = data.efc_pos[sel]
             J = data.efc_J.reshape(nefc, model.nv)[sel] if len(sel) else np.zeros((0, model.nv))
             if len(self.ignore_keys) and len(sel):
-                keep = ~np.isin(geoms.min(axis=1) * model.ngeom + geoms.max(axis=1), self.ignore_keys)
+                keep = ~self._ignored[geoms[:, 0], geoms[:, 1]]
                 geoms, dist, J = geoms[keep], dist[keep], J[keep]
         else:
             geoms, dist, mid, normal = self.contacts(data)
