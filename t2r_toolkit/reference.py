@@ -373,11 +373,15 @@ class ContactAvoidanceLimit(mink.Limit):
             mujoco.mj_collision(model, data)
             mujoco.mj_makeConstraint(model, data)
             nefc = data.nefc
-            sel = np.nonzero(data.efc_type[:nefc] == _FRICTIONLESS)[0]
-            geoms = data.contact.geom[data.efc_id[sel]] if len(sel) else self._none[0]
-            dist = data.efc_pos[sel]
-            J = data.efc_J.reshape(nefc, model.nv)[sel] if len(sel) else np.zeros((0, model.nv))
-            if len(self.ignore_keys) and len(sel):
+            if nefc == data.ncon:  # the usual case: one row per contact, in contact order, nothing else
+                geoms, dist = data.contact.geom, data.efc_pos[:nefc].copy()  # kept past the next query
+                J = data.efc_J[:nefc * model.nv].reshape(nefc, model.nv)
+            else:
+                sel = np.nonzero(data.efc_type[:nefc] == _FRICTIONLESS)[0]
+                geoms = data.contact.geom[data.efc_id[sel]] if len(sel) else self._none[0]
+                dist = data.efc_pos[sel]
+                J = data.efc_J.reshape(nefc, model.nv)[sel] if len(sel) else np.zeros((0, model.nv))
+            if len(self.ignore_keys) and len(dist):
                 keep = ~self._ignored[geoms[:, 0], geoms[:, 1]]
                 geoms, dist, J = geoms[keep], dist[keep], J[keep]
         else:
