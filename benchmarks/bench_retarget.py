@@ -280,18 +280,30 @@ def run_reachable(leap: Leap, seed: int) -> tuple[dict, list[str]]:
             for name, v in methods_all.items()}, skipped
 
 
-def run_human(leap: Leap, keypoints: np.ndarray, scale: float) -> dict:
-    ours = [Ours(leap, scale, pinch=True), Ours(leap, scale, pinch=False, name="ours (no pinch)"),
-            Ours(leap, scale, pinch=True, keypoints="tips", name="ours (tips only)")]
-    methods = [*ours, *peers(leap, scale)[0]]
+def run_human(leap: Leap, keypoints: np.ndarray, scale: float, passes: int = 3) -> dict:
+    """Every method over the whole sequence ``passes`` times, fresh each time and the order of the methods rotating
+    between passes (one pass is under half a second: a stall of the machine would otherwise shift one method's
+    median); times pooled over the passes, errors and penetrations from the first (the passes are identical)."""
+    def methods() -> list:
+        ours = [Ours(leap, scale, pinch=True), Ours(leap, scale, pinch=False, name="ours (no pinch)"),
+                Ours(leap, scale, pinch=True, keypoints="tips", name="ours (tips only)")]
+        return [*ours, *peers(leap, scale)[0]]
+
+    first: dict = {}
+    times: dict[str, list[float]] = {}
+    for p in range(passes):
+        fresh = methods()
+        for m in fresh[p % len(fresh):] + fresh[:p % len(fresh)]:
+            qs = []
+            for k, kp in enumerate(keypoints):  # the peers' convention: the operator frame is the URDF base frame
+                t0 = time.perf_counter()
+                qs.append(m.step(kp, kp))
+                if k >= WARMUP:
+                    times.setdefault(m.name, []).append(1e3 * (time.perf_counter() - t0))
+            first.setdefault(m.name, (m, qs))
     out = {}
-    for m in methods:
-        qs, ms = [], []
-        for k, kp in enumerate(keypoints):  # the peers' convention: the operator frame is the URDF base frame
-            t0 = time.perf_counter()
-            qs.append(m.step(kp, kp))
-            if k >= WARMUP:
-                ms.append(1e3 * (time.perf_counter() - t0))
+    for name, (m, qs) in first.items():
+        ms = times[name]
         err, ff, fp = [], [], []
         for kp, q in list(zip(keypoints, qs))[WARMUP:]:
             tips = m.tips_in_input_frame(leap.tips(q))

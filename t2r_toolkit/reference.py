@@ -638,6 +638,8 @@ class KinematicReference:
         if obstacle is not None:
             self.object_mocap = int(model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)])
         self.human_index = np.array([kp.human for kp in spec.keypoints])
+        self._rows_of_human = {int(h): r for r, h in enumerate(self.human_index)}
+        """human keypoint index -> row of the targets (the pinch projection looks rows up by keypoint)."""
         self.frames = self._frames()
         self.configuration = mink.Configuration(model)
         data = self.configuration.data
@@ -841,21 +843,22 @@ class KinematicReference:
         kp = np.asarray(keypoints_wrist, float)
         targets = kp[self.human_index] * opt.scale
         pinch: dict[str, float] = {}
-        rows = {h: r for r, h in enumerate(self.human_index)}
+        rows = self._rows_of_human
         if opt.pinch and THUMB_TIP in rows:
             thumb = rows[THUMB_TIP]
             thumb_shift, total = np.zeros(3), 0.0
             for human, finger in FINGER_TIPS.items():
                 if human not in rows:
                     continue
-                d = float(np.linalg.norm(kp[human] - kp[THUMB_TIP]))
+                dv = kp[human] - kp[THUMB_TIP]
+                d = math.sqrt(float(dv @ dv))
                 w = min(1.0, max(0.0, (opt.pinch_open_m - d) / (opt.pinch_open_m - opt.pinch_close_m)))
                 if w <= 0:
                     continue
                 r = rows[human]
                 a, b = targets[thumb], targets[r]
                 gap = b - a
-                n = np.linalg.norm(gap)
+                n = math.sqrt(float(gap @ gap))
                 u = gap / n if n > 1e-9 else np.zeros(3)
                 mid = 0.5 * (a + b)
                 targets[r] = (1 - w) * b + w * (mid + 0.5 * opt.pinch_gap_m * u)
