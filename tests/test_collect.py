@@ -279,7 +279,8 @@ def test_retarget_worker_never_holds_a_tick_for_a_slow_frame():
         while time.perf_counter() - t0 < 10 and (True, "target c") not in results:
             results.append(worker.take(time.perf_counter()))
             time.sleep(0.005)
-        assert [r for r in results if r] == [(True, "target slow"), (True, "target c")]
+        got = [r for r in results if r]  # the slow target, unless "c" finished before the caller looked again
+        assert got in ([(True, "target slow"), (True, "target c")], [(True, "target c")])
         assert seen == ["fast", "slow", "c"]
         worker.submit("bad")
         ok, exc = worker.take(time.perf_counter() + 5.0)

@@ -1,28 +1,4 @@
-"""The live collection loop behind ``t2r collect``: sources -> retargeter -> simulated hand + tracked object ->
-region contacts -> viewer and recording, every tick (paper §III-C, "Closed-loop demonstration collection").
-
-    collector = Collector(CollectOptions(hands=("leap",), sources=("synthetic:pick",), duration=5, episodes=1))
-    summaries = collector.run()          # blocks until --episodes are kept, the sources end or stop() is called
-
-Threads, so that nothing slow stalls the tick:
-
-- one per source: ``driver.read`` into a latest-value slot per stream (hand motion, glove, object pose) and, while
-  an episode records, into the recorder's queue (every frame, not only the newest);
-- the tick (the caller of `Collector.run`), at a fixed rate (60 Hz by default): take the newest frames, retarget
-  each hand, step each hand's `Reconstructor` (tracked mode) with the object pose held at the tick time, publish a
-  `LiveState` snapshot and queue the tick's records;
-- one per hand: its retargeter (`RetargetWorker`); the tick waits at most half a period for a frame's target, so
-  an IK cold start (40-80 ms) is used a few ticks later instead of stalling them;
-- the recorder: writes the queue into the episode's MCAP (`DemoWriter`), so a slow disk delays only the file;
-- the viewer (`t2r_toolkit.collect_view`), at its own rate from the newest snapshot: a slow browser gets fewer
-  frames, the tick never waits for it.
-
-Per tick the episode file gets ``/collect/tick`` ``[index, t, dt]`` (t, dt [s]), ``/collect/object_pose`` (7,) (the
-pose the simulations held), ``/human/contacts`` (9,) bool (the live binarised touch, T1..P4) and per hand
-``/robot/<hand>/targets`` ``[q (dof), q_base (6)]``, ``/robot/<hand>/contacts`` (K,) bool and
-``/robot/<hand>/forces`` (K,) [N]. Every hand's simulation is reset onto the episode's first tick targets, so an
-offline `Reconstructor` fed the recorded targets, poses and dt reproduces the recorded contacts exactly.
-"""
+"""The tick loop: `Collector` (sources -> hands -> recorder, viewer snapshots), its `Timings` and `LiveState`."""
 
 from __future__ import annotations
 
@@ -34,339 +10,24 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from t2r_toolkit.demo import DemoWriter
+from t2r_toolkit.collect.episodes import Episode, EpisodeSummary
+from t2r_toolkit.collect.hands import HandSim
+from t2r_toolkit.collect.options import PERIOD_FRAMES, STAGES, UNKNOWN_PERIOD_STALE_S, CollectOptions
+from t2r_toolkit.collect.recorder import Recorder
+from t2r_toolkit.collect.sources import LiveTouch, Source, pose_at
 from t2r_toolkit.errors import T2RError
-from t2r_toolkit.hands.spec import HUMAN_REGIONS, HandSpec
-from t2r_toolkit.reconstruct import ContactState, Reconstructor
-from t2r_toolkit.sensors.base import DeviceGone, Driver, open_driver, parse_uri, split_query
-from t2r_toolkit.types import Frame, HandMotionFrame, ObjectPoseFrame, TaxelFrame
+from t2r_toolkit.hands.spec import HUMAN_REGIONS
+from t2r_toolkit.sensors.base import Driver, open_driver, parse_uri, split_query
+from t2r_toolkit.types import Frame, HandMotionFrame
 
 log = logging.getLogger(__name__)
-
-DEFAULT_SOURCE = "synthetic:pick"
-DEFAULT_RATE_HZ = 60.0
-STAGES = ("read", "retarget", "sim", "record", "compute", "compute_cpu", "viewer")
-"""Latency stages [ms]: compute = read + retarget + sim + record of one tick (wall time), compute_cpu = the CPU
-time the tick thread spent on them (what the loop costs, without waiting for a core or the GIL), viewer = one
-viewer update."""
-KINDS = {HandMotionFrame: "hand", TaxelFrame: "glove", ObjectPoseFrame: "object"}
-PERIOD_FRAMES = 10
-"""Frames before a stream's period is trusted for staleness ..."""
-UNKNOWN_PERIOD_STALE_S = 0.5
-"""... until then a stream is stale after this long without a frame [s]."""
-
-
-@dataclass(frozen=True)
-class CollectOptions:
-    """What `Collector` runs. Times in seconds, rates in Hz."""
-
-    hands: tuple[str, ...] = ("leap",)
-    sources: tuple[str | Driver, ...] = (DEFAULT_SOURCE,)
-    """Driver URIs (or opened-or-not `Driver` objects); ``replay:`` sources are restamped to the live clock."""
-    retargeter: str = "kinematic"
-    task: str | None = None
-    """The task scene (table, object); default: the one the sources' metadata names."""
-    object: str | None = None
-    seed: int | None = None
-    layout: str | None = None
-    """The glove's tactile layout; default: the sources' metadata, else ``juqiao_<side>``."""
-    out: Path = Path("demos")
-    episodes: int | None = None
-    """Stop after this many kept episodes (None: until stopped or the sources end)."""
-    duration: float | None = None
-    """Each episode stops (and is kept) after this long; None: until stopped."""
-    auto_start: bool = True
-    """Start an episode at once (and the next one after each --duration); False: wait for `request("start")`."""
-    rate_hz: float = DEFAULT_RATE_HZ
-    viewer_hz: float = 30.0
-    stale_factor: float = 5.0
-    """A stream is stale after ``stale_factor`` of its periods without a frame ..."""
-    stale_min_s: float = 0.25
-    """... and never sooner than this [s]: a busy machine delays a thread by 0.1 s now and then."""
-    startup_s: float = 3.0
-    """A source that delivered nothing this long after the start is stale."""
-    pose_delay_s: float = 0.0
-    """Show the object where it was this long ago, interpolated between tracker samples; 0 holds the newest."""
-    keep_timings: bool = False
-    """Keep every tick's latencies (for benchmarks); otherwise only a window for the percentiles."""
-    retarget_budget_s: float | None = None
-    """How long a tick waits for the retargeters' result of its frame [s]; None: half the tick period. A frame
-    that takes longer (an IK cold start) is used by a later tick."""
-    switch_interval_s: float | None = 0.0005
-    """Python's thread switch interval while the loop runs (default 5 ms): MuJoCo releases the GIL in every
-    physics step, and taking it back from the viewer thread may otherwise cost up to 5 ms per step. None keeps it."""
-
-
-# -- sources ----------------------------------------------------------------------------------------------
-@dataclass
-class StreamState:
-    """One frame kind of one source, as the tick sees it (arrival times on `time.monotonic`)."""
-
-    name: str
-    frame: Frame | None = None
-    arrival: float = math.nan
-    frames: int = 0
-    """Frames so far (also the key that tells a new frame from the last one)."""
-    intervals: deque = field(default_factory=lambda: deque(maxlen=50))
-    stale: bool = False
-    stale_events: int = 0
-    stale_since: float = math.nan
-    period: float = math.nan
-    """Median of the recent intervals between arrivals [s] (NaN before two frames)."""
-
-
-class Source:
-    """A driver read in its own thread into latest-value slots, one `StreamState` per frame kind."""
-
-    def __init__(self, driver: Driver, uri: str, on_frame: Callable[[Frame, str], None]):
-        self.driver, self.uri, self._on_frame = driver, uri, on_frame
-        self.streams: dict[str, StreamState] = {}
-        self.poses: deque = deque(maxlen=8)
-        """Recent ``(arrival, (7,) pose)`` of the object-pose stream."""
-        self.ended: str | None = None
-        self.silent = False
-        """No frame at all since the start (reported once as stale)."""
-        self.lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name=f"collect {uri}", daemon=True)
-
-    @property
-    def metadata(self) -> Mapping[str, Any]:
-        """What the source knows about the scene (task, object, seed, layout, thresholds), if anything."""
-        meta = getattr(self.driver, "metadata", None)
-        if not isinstance(meta, Mapping):
-            meta = getattr(getattr(self.driver, "demo", None), "metadata", None)
-        return meta if isinstance(meta, Mapping) else {}
-
-    def start(self) -> None:
-        self._thread.start()
-
-    def request_stop(self) -> None:
-        """Ask the thread to end after its current read (at most 0.1 s)."""
-        self._stop.set()
-
-    def stop(self, timeout: float = 2.0) -> None:
-        self._stop.set()
-        self._thread.join(timeout)
-
-    def _run(self) -> None:
-        try:
-            while not self._stop.is_set():
-                try:
-                    frame = self.driver.read(timeout=0.1)
-                except StopIteration:
-                    self.ended = "ended"
-                    return
-                except DeviceGone as exc:
-                    self.driver.stats.count(f"device gone: {exc}")
-                    self.ended = f"device gone: {exc}"
-                    return
-                except Exception as exc:  # noqa: BLE001 - a driver bug must not stop the other sources
-                    self.driver.stats.count(f"driver error: {type(exc).__name__}: {exc}")
-                    self.ended = f"driver error: {type(exc).__name__}: {exc}"
-                    return
-                if frame is not None:
-                    self._take(frame, time.monotonic())
-        finally:
-            if self.ended:
-                (log.info if self.ended == "ended" else log.warning)("%s: %s", self.uri, self.ended)
-            try:
-                self.driver.close()
-            except Exception as exc:  # noqa: BLE001 - closing must not hide the data already read
-                log.warning("%s: close failed: %s", self.uri, exc)
-
-    def _take(self, frame: Frame, arrival: float) -> None:
-        kind = KINDS.get(type(frame), type(frame).__name__)
-        with self.lock:
-            s = self.streams.get(kind)
-            if s is None:
-                s = self.streams[kind] = StreamState(kind)
-            if s.frames:
-                s.intervals.append(arrival - s.arrival)
-                ordered = sorted(s.intervals)
-                s.period = ordered[len(ordered) // 2]
-            s.frame, s.arrival = frame, arrival
-            s.frames += 1
-            if isinstance(frame, ObjectPoseFrame) and np.all(np.isfinite(frame.pose)):
-                self.poses.append((arrival, np.asarray(frame.pose, float)))
-        self._on_frame(frame, self.uri)
-
-    def latest(self, kind: str) -> tuple[Frame | None, int, float]:
-        """The newest frame of ``kind``, its sequence number and arrival time."""
-        with self.lock:
-            s = self.streams.get(kind)
-            return (None, 0, math.nan) if s is None else (s.frame, s.frames, s.arrival)
-
-
-def _pose_at(samples: Sequence[tuple[float, np.ndarray]], t: float) -> np.ndarray:
-    """The pose at ``t``: interpolated between the samples around it (slerp), held after the newest."""
-    from t2r_toolkit.demo import slerp
-
-    if t >= samples[-1][0] or len(samples) == 1:
-        return samples[-1][1].copy()
-    if t <= samples[0][0]:
-        return samples[0][1].copy()
-    for (t0, p0), (t1, p1) in zip(samples, list(samples)[1:]):
-        if t0 <= t <= t1:
-            a = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
-            out = np.empty(7)
-            out[:3] = p0[:3] + a * (p1[:3] - p0[:3])
-            out[3:] = slerp(p0[None, 3:], p1[None, 3:], np.array([a]))[0]
-            return out
-    return samples[-1][1].copy()
-
-
-# -- human touch ------------------------------------------------------------------------------------------
-class LiveTouch:
-    """The glove's binary touch per human region (T1..P4), with thresholds from the source or calibrated live on
-    the first ``layout.calibration.window_frames`` frames (the glove unloaded at the start, as the paper does)."""
-
-    def __init__(self, layout, thresholds=None):
-        self.layout = layout
-        self.thresholds = thresholds
-        self.source = "metadata" if thresholds is not None else "calibrating"
-        self._frames: list[np.ndarray] = []
-        self.need = int(layout.calibration.window_frames)
-
-    def update(self, taxels: np.ndarray) -> np.ndarray:
-        from t2r_toolkit.sensors.layout import binarize, calibrate_thresholds
-
-        if self.thresholds is None:
-            self._frames.append(np.asarray(taxels))
-            if len(self._frames) < self.need:
-                return np.zeros(len(HUMAN_REGIONS), bool)
-            self.thresholds = calibrate_thresholds(self.layout, np.stack(self._frames))
-            self.source, self._frames = "calibrated live", []
-        return binarize(self.layout, np.asarray(taxels)[None], self.thresholds)[0]
-
-    def metadata(self) -> dict | None:
-        th = self.thresholds
-        if th is None:
-            return None
-        return {"groups": dict(th.groups), "regions": dict(th.regions),
-                "baseline": None if th.baseline is None else th.baseline.tolist()}
-
-
-# -- hands ------------------------------------------------------------------------------------------------
-class RetargetWorker:
-    """Runs one hand's retargeter on its own thread, so that a slow frame never holds up a tick.
-
-    The tick hands over the newest hand frame (`submit`: a frame still waiting is replaced, never queued) and takes
-    the result (`take`), waiting for it at most until a deadline, and only for a frame the worker could start at
-    once: a warm IK frame (about 1 ms on LEAP) lands in the tick that submitted it; a slow one (a cold start, 40-80
-    ms on the first frame and on re-acquisition) lands in a later tick, and the ticks meanwhile go on with the last
-    target. An exception raised by the retargeter is re-raised by `take` on the tick's thread."""
-
-    def __init__(self, name: str, push: Callable[[HandMotionFrame], Any]):
-        self._push = push
-        self._cond = threading.Condition()
-        self._job: HandMotionFrame | None = None
-        self._busy = False
-        self._fresh = False
-        """The job waiting was submitted to an idle worker (the tick may wait for it)."""
-        self._result: tuple[bool, Any] | None = None
-        self._stop = False
-        self._thread = threading.Thread(target=self._run, name=f"retarget {name}", daemon=True)
-        self._thread.start()
-
-    def submit(self, frame: HandMotionFrame) -> None:
-        with self._cond:
-            self._fresh = not self._busy
-            self._job = frame
-            self._cond.notify_all()
-
-    def take(self, deadline: float) -> tuple[bool, Any] | None:
-        """``(ok, target or exception)`` of the newest finished frame, or None; waits until ``deadline``
-        (`time.perf_counter`) for a frame submitted to an idle worker."""
-        with self._cond:
-            while self._fresh and self._result is None:
-                left = deadline - time.perf_counter()
-                if left <= 0 or not self._cond.wait(left):
-                    break
-            result, self._result = self._result, None
-            return result
-
-    def stop(self) -> None:
-        with self._cond:
-            self._stop = True
-            self._cond.notify_all()
-        self._thread.join(timeout=2.0)
-
-    def _run(self) -> None:
-        while True:
-            with self._cond:
-                while self._job is None and not self._stop:
-                    self._cond.wait()
-                if self._stop:
-                    return
-                frame, self._job, self._busy = self._job, None, True
-            try:
-                result = (True, self._push(frame))
-            except Exception as exc:  # noqa: BLE001 - handed to the tick, which decides
-                result = (False, exc)
-            with self._cond:
-                self._result, self._busy, self._fresh = result, False, False
-                self._cond.notify_all()
-
-
-class HandSim:
-    """One target hand: its retargeter (on a `RetargetWorker`) and its own simulation of the task scene (tracked
-    object)."""
-
-    def __init__(self, label: str, spec: HandSpec, retargeter, build_task: Callable):
-        self.label, self.spec, self.retargeter = label, spec, retargeter
-        self.rec = Reconstructor(spec, build_task, mode="tracked")
-        self.human_index = np.array([HUMAN_REGIONS.index(r.human) for r in spec.tactile_regions.values()])
-        self.regions = tuple(spec.tactile_regions)
-        self.target = None
-        self.state: ContactState | None = None
-        self.errors: dict[str, int] = {}
-        self.worker = RetargetWorker(label, retargeter.push)
-
-    def submit(self, frame: HandMotionFrame) -> None:
-        self.worker.submit(frame)
-
-    def take(self, deadline: float) -> None:
-        """Adopt the worker's newest target, if one is ready by ``deadline``."""
-        from t2r_toolkit.keypoint_checks import KeypointError
-
-        result = self.worker.take(deadline)
-        if result is None:
-            return
-        ok, target = result
-        if not ok:
-            if not isinstance(target, KeypointError):
-                raise target
-            # a systematic input mistake: shown and counted, the last target held
-            reason = str(target)
-            if reason not in self.errors:
-                log.warning("%s: %s", self.label, reason)
-            self.errors[reason] = self.errors.get(reason, 0) + 1
-            return
-        if target.q_base is None:
-            if target.held:
-                return  # nothing accepted yet (the first frames were held or rejected)
-            raise T2RError(f"retargeter for {self.label!r} gives no base targets (a fixed wrist); "
-                           "collect drives the hand's floating base: use a free-wrist retargeter")
-        self.target = target
-
-    def reset(self, pose: np.ndarray) -> None:
-        self.rec.reset(self.target.q, self.target.q_base, pose)
-
-    def step(self, dt: float, pose: np.ndarray) -> ContactState:
-        self.state = self.rec.step(self.target.q, self.target.q_base, dt, pose)
-        return self.state
-
-    @property
-    def targets_row(self) -> np.ndarray:
-        return np.concatenate([self.target.q, self.target.q_base])
 
 
 # -- latency ----------------------------------------------------------------------------------------------
@@ -389,162 +50,6 @@ class Timings:
             v = np.fromiter(list(values), float)
             out[s] = (float(np.percentile(v, 50)), float(np.percentile(v, 95))) if len(v) else (math.nan, math.nan)
         return out
-
-
-# -- recording --------------------------------------------------------------------------------------------
-class Recorder:
-    """Writes queued frames and tick records into the open episode file, in its own thread.
-
-    Every call only queues, so the tick never waits for the disk; the operations run in call order."""
-
-    def __init__(self):
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self.writer: DemoWriter | None = None
-        self.recording = False
-        self.backlog_max = 0
-        self.errors: list[str] = []
-        self._thread = threading.Thread(target=self._run, name="collect recorder", daemon=True)
-        self._thread.start()
-
-    def open(self, path: Path, metadata: Mapping[str, Any]) -> None:
-        self._queue.put(("open", path, dict(metadata)))
-        self.recording = True
-
-    def frame(self, frame: Frame, source: str) -> None:
-        """A raw source frame (called from the source threads); dropped while no episode records."""
-        if self.recording:
-            self._queue.put(("frame", frame, source))
-
-    def array(self, topic: str, data: np.ndarray, t_host: float) -> None:
-        self._queue.put(("array", topic, data, t_host))
-
-    def close(self, metadata: Mapping[str, Any]) -> None:
-        """Finish the open file after everything queued before (adding ``metadata`` first)."""
-        self.recording = False
-        self._queue.put(("close", dict(metadata)))
-
-    def delete(self, path: Path) -> None:
-        self._queue.put(("delete", path))
-
-    def drain(self, timeout: float = 30.0) -> bool:
-        """Wait until everything queued so far is done; False on timeout."""
-        done = threading.Event()
-        self._queue.put(("sync", done))
-        return done.wait(timeout)
-
-    def finish(self, timeout: float = 30.0) -> bool:
-        """Do everything queued, then end the thread; False on timeout."""
-        done = self.drain(timeout)
-        self._queue.put(("quit",))
-        self._thread.join(timeout)
-        return done
-
-    def abort(self) -> None:
-        """Close the file at once (from a signal handler); records still queued are lost."""
-        writer = self.writer
-        if writer is not None:
-            writer.close()
-
-    def _run(self) -> None:
-        from t2r_toolkit.demo import DemoError
-
-        while True:
-            try:
-                item = self._queue.get(timeout=0.1)
-            except queue.Empty:
-                writer = self.writer
-                if writer is not None and not writer.closed:
-                    writer.poll()
-                continue
-            self.backlog_max = max(self.backlog_max, self._queue.qsize())
-            op = item[0]
-            if op == "quit":
-                return
-            try:
-                if op == "frame":
-                    if self.writer is not None:
-                        self.writer.write_frame(item[1], source=item[2])
-                elif op == "array":
-                    if self.writer is not None:
-                        self.writer.write(item[1], item[2], t_host=item[3])
-                elif op == "open":
-                    self.writer = DemoWriter(item[1], metadata=item[2])
-                elif op == "close":
-                    writer, self.writer = self.writer, None
-                    if writer is not None and not writer.closed:
-                        writer.add_metadata(item[1])
-                        writer.close()
-                elif op == "delete":
-                    item[1].unlink(missing_ok=True)
-                elif op == "sync":
-                    item[1].set()
-            except (DemoError, OSError) as exc:  # a second signal closed the file, or the disk failed
-                if op in ("open", "close", "delete"):
-                    self.errors.append(str(exc))
-                    log.warning("recorder: %s", exc)
-
-
-# -- episodes ---------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class EpisodeSummary:
-    """What an episode was: its file, length and contact agreement with the human, per hand."""
-
-    index: int
-    path: Path
-    kept: bool
-    duration_s: float
-    ticks: int
-    stopped_by: str
-    hands: dict[str, dict]
-    """label -> ``f1_pct``, ``precision_pct``, ``recall_pct``, ``onset_ms``, ``completion`` (None without a task
-    tracker), ``failure``."""
-    stale: dict[str, int]
-    """``uri/stream`` -> times it went stale during the episode."""
-    late_ticks: int
-    dropped: int
-
-    def lines(self) -> list[str]:
-        state = "kept" if self.kept else "discarded"
-        out = [(f"episode {self.index}: {self.path.name} {state}, {self.duration_s:.1f} s, {self.ticks} ticks, "
-                f"stopped by {self.stopped_by}")]
-        if not self.ticks:
-            out.append("  no hand motion arrived: nothing was simulated")
-        for label, h in self.hands.items():
-            completion = "" if h["completion"] is None else f", completion {100 * h['completion']:.0f}%"
-            failure = f" ({h['failure']})" if h.get("failure") else ""
-            out.append(f"  {label}: contact agreement with the human F1 {_pct(h['f1_pct'])}, precision "
-                       f"{_pct(h['precision_pct'])}, recall {_pct(h['recall_pct'])}{completion}{failure}")
-        if self.stale:
-            out.append("  stale: " + ", ".join(f"{k} x{v}" for k, v in self.stale.items()))
-        if self.late_ticks or self.dropped:
-            out.append(f"  late ticks {self.late_ticks}, dropped frames {self.dropped}")
-        return out
-
-    def as_dict(self) -> dict:
-        """JSON values (NaN as None)."""
-        return _jsonable({"index": self.index, "path": str(self.path), "kept": self.kept,
-                          "duration_s": self.duration_s, "ticks": self.ticks, "stopped_by": self.stopped_by,
-                          "hands": self.hands, "stale": self.stale, "late_ticks": self.late_ticks,
-                          "dropped": self.dropped})
-
-
-def _pct(x: float) -> str:
-    return "n/a" if x is None or not math.isfinite(x) else f"{x:.1f}%"
-
-
-class _Episode:
-    def __init__(self, index: int, path: Path, started: float, stale0: dict[str, int], late0: int, dropped0: int):
-        self.index, self.path, self.started = index, path, started
-        self.ticks = 0
-        self.t: list[float] = []
-        self.human: list[np.ndarray] = []
-        self.robot: dict[str, list[np.ndarray]] = {}
-        self.stale0, self.late0, self.dropped0 = stale0, late0, dropped0
-        self.live = False
-        """True once every hand was reset onto this episode's first targets."""
-        self.summary: EpisodeSummary | None = None
-        self.touched = 0
-        """Ticks that had the glove's touch (without any, agreement with the human is not scored)."""
 
 
 # -- the live state the viewer shows ----------------------------------------------------------------------
@@ -631,8 +136,8 @@ class Collector:
         self.stop_reason: str | None = None
         self._stop = threading.Event()
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
-        self._episode: _Episode | None = None
-        self._pending: _Episode | None = None
+        self._episode: Episode | None = None
+        self._pending: Episode | None = None
         """A stopped episode waiting for keep or discard."""
         self._last_hand: tuple[int, int] = (-1, 0)
         self._last_glove: tuple[int, int] = (-1, 0)
@@ -696,7 +201,9 @@ class Collector:
         else:
             layout = get_plugins()["tactile_layouts"].get(name)
         value = self._meta("tactile_thresholds") if self.options.layout is None else None
-        thresholds = demo_thresholds(layout, np.zeros((0, layout.num_slots)), value)[0] if isinstance(value, dict) else None
+        thresholds = None
+        if isinstance(value, dict):
+            thresholds = demo_thresholds(layout, np.zeros((0, layout.num_slots)), value)[0]
         return LiveTouch(layout, thresholds)
 
     # -- control ----------------------------------------------------------------------------------------
@@ -876,7 +383,7 @@ class Collector:
                 samples = list(s.poses)
                 stream = s.streams.get("object")
             if samples and stream is not None and not stream.stale:
-                return _pose_at(samples, now - self.options.pose_delay_s)
+                return pose_at(samples, now - self.options.pose_delay_s)
             if samples and held is None:
                 held = samples[-1][1].copy()
         return held if held is not None else np.asarray(self.instance.object.pose_world, float)
@@ -958,7 +465,7 @@ class Collector:
                         self._scene_keys(), self.scene["source"])
         index, path = self._next_path()
         stale0 = {f"{s.uri}/{k}": st.stale_events for s in self.sources for k, st in list(s.streams.items())}
-        self._episode = _Episode(index, path, now, stale0, self.late_ticks, self._dropped())
+        self._episode = Episode(index, path, now, stale0, self.late_ticks, self._dropped())
         self.recorder.open(path, self._metadata())
         log.info("episode %d: recording to %s", index, path)
 
@@ -976,7 +483,7 @@ class Collector:
             meta["tactile_thresholds"] = th
         return meta
 
-    def _record(self, ep: _Episode, wall: float, dt: float, pose: np.ndarray, human9, now: float) -> None:
+    def _record(self, ep: Episode, wall: float, dt: float, pose: np.ndarray, human9, now: float) -> None:
         rec = self.recorder
         ep.touched += human9 is not None
         human9 = np.zeros(len(HUMAN_REGIONS), bool) if human9 is None else human9
@@ -1092,16 +599,3 @@ def _labels(names: Sequence[str]) -> list[str]:
         seen[n] = seen.get(n, 0) + 1
         out.append(n if seen[n] == 1 else f"{n}_{seen[n]}")
     return out
-
-
-def _jsonable(value: Any) -> Any:
-    """Plain JSON values (NaN and inf as None)."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value

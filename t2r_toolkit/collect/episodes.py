@@ -1,0 +1,86 @@
+"""An episode in progress (`Episode`) and its end-of-episode `EpisodeSummary`."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+# -- episodes ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class EpisodeSummary:
+    """What an episode was: its file, length and contact agreement with the human, per hand."""
+
+    index: int
+    path: Path
+    kept: bool
+    duration_s: float
+    ticks: int
+    stopped_by: str
+    hands: dict[str, dict]
+    """label -> ``f1_pct``, ``precision_pct``, ``recall_pct``, ``onset_ms``, ``completion`` (None without a task
+    tracker), ``failure``."""
+    stale: dict[str, int]
+    """``uri/stream`` -> times it went stale during the episode."""
+    late_ticks: int
+    dropped: int
+
+    def lines(self) -> list[str]:
+        state = "kept" if self.kept else "discarded"
+        out = [(f"episode {self.index}: {self.path.name} {state}, {self.duration_s:.1f} s, {self.ticks} ticks, "
+                f"stopped by {self.stopped_by}")]
+        if not self.ticks:
+            out.append("  no hand motion arrived: nothing was simulated")
+        for label, h in self.hands.items():
+            completion = "" if h["completion"] is None else f", completion {100 * h['completion']:.0f}%"
+            failure = f" ({h['failure']})" if h.get("failure") else ""
+            out.append(f"  {label}: contact agreement with the human F1 {_pct(h['f1_pct'])}, precision "
+                       f"{_pct(h['precision_pct'])}, recall {_pct(h['recall_pct'])}{completion}{failure}")
+        if self.stale:
+            out.append("  stale: " + ", ".join(f"{k} x{v}" for k, v in self.stale.items()))
+        if self.late_ticks or self.dropped:
+            out.append(f"  late ticks {self.late_ticks}, dropped frames {self.dropped}")
+        return out
+
+    def as_dict(self) -> dict:
+        """JSON values (NaN as None)."""
+        return jsonable({"index": self.index, "path": str(self.path), "kept": self.kept,
+                          "duration_s": self.duration_s, "ticks": self.ticks, "stopped_by": self.stopped_by,
+                          "hands": self.hands, "stale": self.stale, "late_ticks": self.late_ticks,
+                          "dropped": self.dropped})
+
+
+def _pct(x: float) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{x:.1f}%"
+
+
+class Episode:
+    def __init__(self, index: int, path: Path, started: float, stale0: dict[str, int], late0: int, dropped0: int):
+        self.index, self.path, self.started = index, path, started
+        self.ticks = 0
+        self.t: list[float] = []
+        self.human: list[np.ndarray] = []
+        self.robot: dict[str, list[np.ndarray]] = {}
+        self.stale0, self.late0, self.dropped0 = stale0, late0, dropped0
+        self.live = False
+        """True once every hand was reset onto this episode's first targets."""
+        self.summary: EpisodeSummary | None = None
+        self.touched = 0
+        """Ticks that had the glove's touch (without any, agreement with the human is not scored)."""
+
+
+def jsonable(value: Any) -> Any:
+    """Plain JSON values (NaN and inf as None)."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
