@@ -92,10 +92,13 @@ class CurriculumConfig(StrictModel):
     """Free segments per demonstration judged at once (about a few rollouts' worth)."""
     min_free_frames: Annotated[int, Field(ge=1)] = 5
     """A segment shorter than this (an episode that started just before T_f) proves nothing and is not counted."""
-    position_tolerance: Positive = 0.02
-    """[m] largest object position error of a segment that counts as controlled."""
-    rotation_tolerance: Positive = 0.35
-    """[rad] (20°) the same for rotation."""
+    position_tolerance: Positive = 0.05
+    """[m] largest object position error of a segment that counts as controlled: the object is still in hand,
+    following its reference. Measured on synthetic pick (cube, LEAP): the kinematic reference's one successful
+    free lift peaks at 39 mm and 23°, the failed ones drop the cube 0.2 m; a 2 cm / 20° tolerance stopped T_f at
+    the lift (49 % of the demonstrations) even for the successful one."""
+    rotation_tolerance: Positive = 0.52
+    """[rad] (30°) the same for rotation."""
     prefix_starts: Annotated[float, Field(ge=0, le=1)] = 0.5
     """Share of episode starts drawn inside the free prefix (the rest anywhere), while it is shorter than the whole
     trajectory: uniform starts would rarely run through a short prefix, so T_f would hardly ever be judged."""
@@ -179,12 +182,18 @@ class TeacherConfig(StrictModel):
 PRESETS: dict[str, TeacherConfig] = {
     # the paper's appendix table; a GPU-scale job (about 190 s per iteration of 200 x 512 steps on 2 CPU cores)
     "paper": TeacherConfig(),
-    # learns on a 2-core CPU: few envs, short rollouts, a small net; the physics dominates the wall time
+    # learns on a 2-core CPU: few envs, short rollouts, a small net; the physics dominates the wall time.
+    # Two PPO settings differ from the paper's, both measured on synthetic pick (benchmarks/teacher_repro.py):
+    # - a fixed learning rate: on 512-sample mini-batches the adaptive schedule's KL estimate exceeded 2 x 0.016
+    #   on most updates and drove the rate to rsl-rl's 1e-5 floor within 10 iterations, so 200 learned nothing;
+    # - init std 0.3: 0.8 of the penalty-free range is 0.2 rad of joint and 1.6 cm of wrist noise every control
+    #   step, which shakes every grasp loose before the policy can learn to hold one.
     "cpu": TeacherConfig(
         preset="cpu", iterations=300,
         env=EnvConfig(num_envs=32),
         curriculum=CurriculumConfig(window=16),
-        ppo=PPOConfig(num_steps_per_env=64, num_mini_batches=4, hidden_dims=(256, 256, 128), save_interval=25)),
+        ppo=PPOConfig(num_steps_per_env=64, num_mini_batches=4, hidden_dims=(256, 256, 128), save_interval=25,
+                      schedule="fixed", init_std=0.3)),
     # seconds: CI smoke runs of the whole loop, not for learning
     "tiny": TeacherConfig(
         preset="tiny", iterations=2,

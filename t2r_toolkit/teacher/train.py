@@ -158,6 +158,16 @@ def _check_new(run: RunFolder) -> None:
         raise RunError(f"{run.path} exists and is not empty: choose a new or empty --out")
 
 
+def start_at_reference(actor: torch.nn.Module, gain: float = 0.01) -> None:
+    """Shrink the actor's output layer so the initial mean residual is ~0: the deterministic teacher starts as
+    the kinematic reference (the baseline it must improve on) instead of a random offset of up to a whole
+    penalty-free range, which a fresh network's unit-scale outputs would be."""
+    head = [m for m in actor.mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
+    with torch.no_grad():
+        head.weight.mul_(gain)
+        head.bias.zero_()
+
+
 def train(spec: HandSpec, data: TeacherData, config: TeacherConfig, out: str | Path, *, resume: bool = False,
           progress: Callable[[IterationReport], None] | None = None) -> TrainResult:
     """Train (or resume) the teacher on ``data`` into the run folder ``out``."""
@@ -196,6 +206,8 @@ def train(spec: HandSpec, data: TeacherData, config: TeacherConfig, out: str | P
             env.load_state_dict(state)
             steps0 = env.steps
             runner.current_learning_iteration = done  # rsl-rl would repeat the saved iteration's index
+        else:
+            start_at_reference(runner.alg.actor)
         RunWriter.bind(run.path, env, progress, done)
         try:
             runner.learn(remaining, init_at_random_ep_len=config.env.random_start)
