@@ -114,3 +114,27 @@ def test_resuming_with_other_settings_or_inputs_is_refused(trained):
                      config=preset("tiny"), run=run)
     with pytest.raises(RunError, match="already holds a teacher run: pass --resume"):
         train(leap(), d, preset("tiny"), run)
+
+
+def test_a_new_teacher_starts_at_the_reference():
+    """A fresh network's outputs are of unit scale (a residual of a whole penalty-free range); shrunk, the
+    deterministic teacher starts as the kinematic reference."""
+    from rsl_rl.models import MLPModel
+
+    from t2r_toolkit.teacher.config import CRITIC_GROUPS, POLICY_GROUPS
+    from t2r_toolkit.teacher.env import TeacherEnv
+    from t2r_toolkit.teacher.train import start_at_reference
+
+    config = preset("tiny")
+    env = TeacherEnv(leap(), data(push_reference(T=16)), config)
+    actor_cfg = dict(config.runner_cfg()["actor"])
+    actor_cfg.pop("class_name")
+    torch.manual_seed(0)
+    actor = MLPModel(env.get_observations(), {"actor": list(POLICY_GROUPS), "critic": list(CRITIC_GROUPS)}, "actor",
+                     env.num_actions, **actor_cfg)
+    obs = env.get_observations()
+    with torch.no_grad():
+        before = actor(obs).abs().max().item()
+        start_at_reference(actor)
+        after = actor(obs).abs().max().item()
+    assert before > 0.05 and after <= 0.01 * before + 1e-6
