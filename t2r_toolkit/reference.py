@@ -96,6 +96,20 @@ class RetargetOptions:
     collision_gain: float = 0.85
     """Fraction (0, 1] of the remaining distance a pair may close per iteration."""
     object_min_distance_m: float = 0.001
+    contact_targets: bool = False
+    """Object-aware fingertips (needs the object: ``obstacle`` and its pose every frame): a fingertip the human
+    holds within ``contact_open_m`` of the object's surface is drawn to the surface point nearest the human's own
+    (unscaled) tip, ``contact_squeeze_m`` inside it. The plain targets scale the human's grasp about the wrist, so
+    on a hand larger than the human's they open the grasp by the scale (the human's 6.5-8 cm between thumb and
+    index keypoints on a 6 cm cube become 8-10 cm at scale 1.25) and a position-controlled hand never presses. The fingers then do not avoid
+    the object (the palm still does). Needs ``tip_offset='surface'``."""
+    contact_close_m: float = 0.015
+    """Human tip to object surface distance [m] at and below which the tip target is the contact target."""
+    contact_open_m: float = 0.03
+    """Distance [m] at and above which the tip target is the plain one (linear blend between)."""
+    contact_squeeze_m: float = 0.01
+    """Depth [m] of the contact target inside the object: a PD-controlled finger presses with about its joint
+    stiffness times the angle this depth takes (LEAP: ~0.3 N at the tip per millimetre)."""
     iterations: int = 3
     """Most solver iterations per frame (warm-started); fewer once the keypoints are within ``tolerance_m``, the
     objective gains less than ``converged`` or a step is below ``step_tolerance``."""
@@ -136,13 +150,13 @@ class RetargetOptions:
     """One mink task for all keypoints (same QP as one FrameTask each, several times faster)."""
 
     def __post_init__(self) -> None:
-        positive = ("pinch_close_m", "pinch_open_m", "collision_detection_m", "collision_gain", "jump_m",
+        positive = ("pinch_close_m", "pinch_open_m", "contact_close_m", "contact_open_m", "collision_detection_m", "collision_gain", "jump_m",
                     "wrist_jump_m", "step_tolerance", "limit_gain", "max_step", "tolerance_m", "converged")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise OptionsError(f"retarget option {name} must be > 0, got {getattr(self, name)!r}")
         for name in ("damping", "lm_damping", "wrist_cost", "pinch_gap_m", "collision_min_distance_m",
-                     "object_min_distance_m"):
+                     "object_min_distance_m", "contact_squeeze_m"):
             if not getattr(self, name) >= 0:
                 raise OptionsError(f"retarget option {name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("scale", "posture_cost"):
@@ -153,6 +167,10 @@ class RetargetOptions:
             raise OptionsError(f"retarget option lowpass_cutoff_hz must be >= 0 (0 = off), got {self.lowpass_cutoff_hz!r}")
         if self.pinch_open_m <= self.pinch_close_m:
             raise OptionsError(f"pinch_open_m ({self.pinch_open_m}) must exceed pinch_close_m ({self.pinch_close_m})")
+        if self.contact_open_m <= self.contact_close_m:
+            raise OptionsError(f"contact_open_m ({self.contact_open_m}) must exceed contact_close_m ({self.contact_close_m})")
+        if self.contact_targets and self.tip_offset != "surface":
+            raise OptionsError("contact_targets put the fingertips' surface on the object: set tip_offset='surface'")
         if self.collision_gain > 1 or self.limit_gain > 1:
             raise OptionsError("collision_gain and limit_gain must be in (0, 1]")
         for name, valid in (("wrist", ("free", "fixed")), ("tip_offset", ("origin", "surface")),
@@ -549,9 +567,9 @@ def tip_surface_points(model: mujoco.MjModel, data: mujoco.MjData, frames: list[
     return out
 
 
-def _add_object(mj: mujoco.MjSpec, obstacle: mujoco.MjSpec | str | Path) -> None:
+def _add_object(mj: mujoco.MjSpec, obstacle: mujoco.MjSpec | str | Path) -> mujoco.MjsBody:
     """Copy the rigid geoms of ``obstacle`` (an MjSpec or MJCF path; its first body is the object frame) into a
-    mocap body ``t2r_object`` of the IK model."""
+    mocap body ``t2r_object`` of ``mj``."""
     src = mujoco.MjSpec.from_file(str(obstacle)) if isinstance(obstacle, (str, Path)) else obstacle
     try:
         model = src.compile()
@@ -561,12 +579,28 @@ def _add_object(mj: mujoco.MjSpec, obstacle: mujoco.MjSpec | str | Path) -> None
         raise T2RError("the object model has no body: put its geoms in a body (the object frame)")
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    T_obj = invert(_body_matrix(data, 1))
     body = mj.worldbody.add_body(name=OBJECT_BODY, mocap=True)
-    for g in range(model.ngeom):
-        if model.geom_bodyid[g] == 0 or not _is_collision_geom(model, g):
-            continue
-        R = T_obj[:3, :3] @ data.geom_xmat[g].reshape(3, 3)
+    geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0 and _is_collision_geom(model, g)]
+    copy_geoms(mj, body, model, data, geoms, _body_matrix(data, 1))
+    return body
+
+
+def object_spec(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> mujoco.MjSpec:
+    """A model of ``body`` alone (its collision geoms in one body, the object frame) at the kinematics of ``data``:
+    the ``obstacle`` of a retargeter, cut from a whole scene."""
+    out = mujoco.MjSpec()
+    geoms = [g for g in np.nonzero(model.geom_bodyid == body)[0] if _is_collision_geom(model, g)]
+    copy_geoms(out, out.worldbody.add_body(name=OBJECT_BODY), model, data, geoms, _body_matrix(data, body))
+    return out
+
+
+def copy_geoms(mj: mujoco.MjSpec, body: mujoco.MjsBody, model: mujoco.MjModel, data: mujoco.MjData, geoms,
+               T_world_frame: np.ndarray, **attributes) -> None:
+    """Add the compiled ``geoms`` (meshes included) to ``body`` of ``mj``, placed relative to ``T_world_frame`` (the
+    new body's frame, at the kinematics of ``data``)."""
+    T = invert(T_world_frame)
+    for g in geoms:
+        R = T[:3, :3] @ data.geom_xmat[g].reshape(3, 3)
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, R.reshape(9))
         kw = {}
@@ -574,11 +608,58 @@ def _add_object(mj: mujoco.MjSpec, obstacle: mujoco.MjSpec | str | Path) -> None
             m = model.geom_dataid[g]
             verts = model.mesh_vert[model.mesh_vertadr[m]:model.mesh_vertadr[m] + model.mesh_vertnum[m]]
             faces = model.mesh_face[model.mesh_faceadr[m]:model.mesh_faceadr[m] + model.mesh_facenum[m]]
-            name = f"{OBJECT_BODY}_mesh{g}"
+            name = f"{body.name}_mesh{g}"
             mj.add_mesh(name=name, uservert=verts.reshape(-1).tolist(), userface=faces.reshape(-1).tolist())
             kw["meshname"] = name
         body.add_geom(type=model.geom_type[g], size=model.geom_size[g].tolist(),
-                      pos=(T_obj[:3, :3] @ data.geom_xpos[g] + T_obj[:3, 3]).tolist(), quat=quat.tolist(), **kw)
+                      pos=(T[:3, :3] @ data.geom_xpos[g] + T[:3, 3]).tolist(), quat=quat.tolist(), **kw, **attributes)
+
+
+class ObjectSurface:
+    """Nearest points on an object's collision surface (primitives and convex meshes, by `mujoco.mj_geomDistance`
+    from a point probe), in the object frame.
+
+        surface = ObjectSurface(obstacle)
+        point, distance, normal = surface.nearest(p_obj, max_distance=0.05)   # distance < 0 inside
+    """
+
+    PROBE_RADIUS = 1e-4
+
+    def __init__(self, obstacle: mujoco.MjSpec | str | Path):
+        mj = mujoco.MjSpec()
+        _add_object(mj, obstacle)
+        probe = mj.worldbody.add_body(name="t2r_probe", mocap=True)
+        probe.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[self.PROBE_RADIUS, 0, 0], contype=0, conaffinity=0)
+        self.model = mj.compile()
+        self.data = mujoco.MjData(self.model)
+        self._probe_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "t2r_probe")
+        self._probe_mocap = int(self.model.body_mocapid[self._probe_body])
+        self._probe = int(np.nonzero(self.model.geom_bodyid == self._probe_body)[0][0])
+        self.geoms = [g for g in range(self.model.ngeom) if g != self._probe]
+        if not self.geoms:
+            raise T2RError("the object model has no collision geoms")
+        self._fromto = np.zeros(6)
+
+    def nearest(self, point: np.ndarray, max_distance: float) -> tuple[np.ndarray, float, np.ndarray] | None:
+        """(surface point, signed distance [m], outward normal) for ``point`` (3,) in the object frame; None when
+        every geom is farther than ``max_distance``."""
+        m, d = self.model, self.data
+        d.mocap_pos[self._probe_mocap] = point
+        mujoco.mj_kinematics(m, d)
+        best = None
+        for g in self.geoms:
+            dist = mujoco.mj_geomDistance(m, d, self._probe, g, max_distance, self._fromto) + self.PROBE_RADIUS
+            if dist < max_distance and (best is None or dist < best[1]):
+                best = (self._fromto[3:].copy(), dist, g)
+        if best is None:
+            return None
+        surface, dist, g = best
+        away = np.asarray(point, float) - surface
+        norm = float(np.linalg.norm(away))
+        if norm < 1e-9:  # on the surface: away from the geom's centre
+            away, norm = np.asarray(point, float) - d.geom_xpos[g], float(np.linalg.norm(point - d.geom_xpos[g]))
+        normal = away / max(norm, 1e-12)
+        return surface, dist, (normal if dist >= 0 else -normal)
 
 
 # -- the IK ---------------------------------------------------------------------------------------------
@@ -600,6 +681,8 @@ class StepResult:
     collision_rows: int
     pinch: dict[str, float] = field(default_factory=dict)
     """Finger -> pinch blend (0 = plain target, 1 = closed onto the thumb), for fingers with a blend > 0."""
+    contact: dict[str, float] = field(default_factory=dict)
+    """Finger -> contact-target blend (0 = plain target, 1 = on the object), for fingers with a blend > 0."""
 
 
 class KinematicReference:
@@ -637,6 +720,12 @@ class KinematicReference:
         self.object_mocap = -1
         if obstacle is not None:
             self.object_mocap = int(model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)])
+        self.surface: ObjectSurface | None = None
+        if opt.contact_targets:
+            if obstacle is None:
+                raise T2RError("contact_targets need the object: pass obstacle=... (an MJCF or MjSpec of the object) "
+                               "and its pose with every frame")
+            self.surface = ObjectSurface(obstacle)
         self.human_index = np.array([kp.human for kp in spec.keypoints])
         self._rows_of_human = {int(h): r for r, h in enumerate(self.human_index)}
         """human keypoint index -> row of the targets (the pinch projection looks rows up by keypoint)."""
@@ -698,6 +787,11 @@ class KinematicReference:
         self._keypoint_error: np.ndarray | None = None
         self._finger_weight = np.array([np.sqrt(np.sum(weights[rows] ** 2)) for _, rows in self._finger_parts])
         tips = [r for r, kp in enumerate(spec.keypoints) if kp.human in TIPS and kp.weight > 0]
+        names = {THUMB_TIP: "thumb", **FINGER_TIPS}
+        self._contact_rows = [(r, int(spec.keypoints[r].human), names[int(spec.keypoints[r].human)]) for r in tips
+                              if self.frames[r][0] == "site" and mujoco.mj_id2name(
+                                  model, mujoco.mjtObj.mjOBJ_SITE, self.frames[r][1]).startswith(SURFACE_SITE_PREFIX)]
+        """(target row, human keypoint, finger) of the fingertips that contact targets may move."""
         self._error_rows = np.array(tips or [r for r, kp in enumerate(spec.keypoints) if kp.weight > 0], int)
 
         # joint limits as bounds on the step (hinges and slides; a bound of 1e30 is none)
@@ -778,14 +872,15 @@ class KinematicReference:
         contype = np.zeros(model.ngeom, int)
         conaff = np.zeros(model.ngeom, int)
         obj = OBJECT_BIT if object_geoms else 0
+        finger_obj = 0 if opt.contact_targets else obj  # contact targets lie inside the object: fingers may enter
         for bit, geoms in zip(bits, fingers):
             contype[list(geoms)] = bit
-            conaff[list(geoms)] = ((all_fingers & ~bit) | PALM_BIT if opt.collision else 0) | obj
+            conaff[list(geoms)] = ((all_fingers & ~bit) | PALM_BIT if opt.collision else 0) | finger_obj
         palm = list(self.groups.palm)
         contype[palm] = PALM_BIT
         conaff[palm] = (all_fingers if opt.collision else 0) | obj
         contype[object_geoms] = OBJECT_BIT
-        conaff[object_geoms] = all_fingers | PALM_BIT
+        conaff[object_geoms] = (0 if opt.contact_targets else all_fingers) | PALM_BIT
         model.geom_contype[:] = contype
         model.geom_conaffinity[:] = conaff
         _refresh_body_collision(model)
@@ -883,6 +978,15 @@ class KinematicReference:
             raise T2RError("a free-wrist retargeter needs the wrist pose T_world_wrist with every frame")
         T_ik_wrist = pose_to_matrix(wrist_pose) if self.floating else self.T_ik_wrist0
         targets = targets_op @ T_ik_wrist[:3, :3].T + T_ik_wrist[:3, 3]
+        T_obj = None
+        if self.object_mocap >= 0 and object_pose is not None:
+            T_obj = pose_to_matrix(object_pose)
+            if not self.floating:
+                T_world_wrist = pose_to_matrix(wrist_pose) if wrist_pose is not None else np.eye(4)
+                T_obj = self.T_ik_wrist0 @ invert(T_world_wrist) @ T_obj
+        contact: dict[str, float] = {}
+        if self.surface is not None and T_obj is not None:
+            contact = self._contact_targets(targets, np.asarray(keypoints_wrist, float), T_ik_wrist, T_obj)
         for task in self.keypoint_tasks:
             if isinstance(task, KeypointTask):
                 task.set_targets(targets)
@@ -894,13 +998,9 @@ class KinematicReference:
             q_base = base_joints_from_pose(T_world_base @ invert(self.T_root_base), self.T_root0, self._q_base_prev)
             data.qpos[self.base_qpos_adr] = q_base  # analytic warm start of the base; the IK refines it
         if self.object_mocap >= 0:
-            if object_pose is None:
+            if T_obj is None:
                 data.mocap_pos[self.object_mocap] = [1e3, 1e3, 1e3]  # no pose this frame: out of the way
             else:
-                T_obj = pose_to_matrix(object_pose)
-                if not self.floating:
-                    T_world_wrist = pose_to_matrix(wrist_pose) if wrist_pose is not None else np.eye(4)
-                    T_obj = self.T_ik_wrist0 @ invert(T_world_wrist) @ T_obj
                 pose = matrix_to_pose(T_obj)
                 data.mocap_pos[self.object_mocap] = pose[:3]
                 data.mocap_quat[self.object_mocap] = pose[3:]
@@ -948,7 +1048,29 @@ class KinematicReference:
         error = float(err[self._error_rows].max()) if len(self._error_rows) else 0.0
         rows = self.collision.last_rows if self.collision is not None else 0
         return StepResult(q=q.copy(), q_base=q_base, base_pose=base_pose, iterations=done, error_m=error,
-                          ik_ms=1e3 * (time.perf_counter() - t0), collision_rows=rows, pinch=pinch)
+                          ik_ms=1e3 * (time.perf_counter() - t0), collision_rows=rows, pinch=pinch, contact=contact)
+
+    def _contact_targets(self, targets: np.ndarray, keypoints_wrist: np.ndarray, T_ik_wrist: np.ndarray,
+                         T_obj: np.ndarray) -> dict[str, float]:
+        """Blend the fingertip rows of ``targets`` (IK world, in place) towards their contact targets; the blend
+        per finger that has one (see `RetargetOptions.contact_targets`)."""
+        opt = self.options
+        T_obj_inv = invert(T_obj)
+        A = T_obj_inv @ T_ik_wrist  # operator frame -> object frame
+        blend: dict[str, float] = {}
+        for row, human, finger in self._contact_rows:
+            tip = A[:3, :3] @ keypoints_wrist[human] + A[:3, 3]  # the human's own tip, unscaled, object frame
+            hit = self.surface.nearest(tip, opt.contact_open_m)
+            if hit is None:
+                continue
+            point, distance, normal = hit
+            w = min(1.0, max(0.0, (opt.contact_open_m - distance) / (opt.contact_open_m - opt.contact_close_m)))
+            if w <= 0:
+                continue
+            goal = T_obj[:3, :3] @ (point - opt.contact_squeeze_m * normal) + T_obj[:3, 3]
+            targets[row] = (1 - w) * targets[row] + w * goal
+            blend[finger] = w
+        return blend
 
     def cost(self) -> float:
         """The IK objective now: the sum of squared weighted task errors."""

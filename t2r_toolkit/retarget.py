@@ -180,6 +180,7 @@ class KinematicRetargeter:
             pose = None
         step = self.reference.step(keypoints, wrist if self.free else np.asarray(frame.wrist, float), pose)
         flags = tuple(f"pinch:{finger}" for finger, w in step.pinch.items() if w >= 0.5)
+        flags += tuple(f"contact:{finger}" for finger, w in step.contact.items() if w >= 0.5)
         if step.collision_rows:
             flags += ("collision",)
         target = RobotTarget(t=frame.t, q=step.q, base_pose=step.base_pose, q_base=step.q_base,

@@ -9,10 +9,12 @@ import mujoco
 import numpy as np
 import pytest
 
+from t2r_toolkit.errors import T2RError
 from t2r_toolkit.hands.model import build_hand
 from t2r_toolkit.keypoint_checks import KeypointError, chirality
 from t2r_toolkit.plugins import get_plugins
 from t2r_toolkit.reference import (
+    ObjectSurface,
     ContactAvoidanceLimit,
     KinematicReference,
     OptionsError,
@@ -385,6 +387,54 @@ def _hand_in_box(spec, target: RobotTarget, T_world_obj: np.ndarray, half: float
     box = model.geom("box_geom").id
     pairs = np.array([(g, box) for g in range(model.ngeom) if g != box and model.geom_contype[g]])
     return float(penetration_depths(model, data, pairs).max())
+
+
+# -- contact targets -----------------------------------------------------------------------------------
+def test_object_surface_gives_nearest_points_distances_and_normals():
+    surface = ObjectSurface(_box_object((0.03, 0.02, 0.01)))
+    point, distance, normal = surface.nearest(np.array([0.05, 0.0, 0.0]), 0.1)
+    np.testing.assert_allclose(point, [0.03, 0, 0], atol=1e-6)
+    assert distance == pytest.approx(0.02, abs=1e-6)
+    np.testing.assert_allclose(normal, [1, 0, 0], atol=1e-6)
+    point, distance, normal = surface.nearest(np.array([0.0, 0.015, 0.0]), 0.1)  # inside, 5 mm below the +y face
+    np.testing.assert_allclose(point, [0, 0.02, 0], atol=1e-6)
+    assert distance == pytest.approx(-0.005, abs=1e-6)
+    np.testing.assert_allclose(normal, [0, 1, 0], atol=1e-6)
+    assert surface.nearest(np.array([0.0, 0.0, 0.2]), 0.05) is None
+
+
+def test_contact_targets_put_a_touching_fingertip_into_the_object_at_the_humans_contact():
+    spec = get_plugins().hands.get("leap")
+    kp = human_keypoints((0.5, 0.5, 0.2, 0.2, 0.2))
+    half, gap, side = 0.012, 0.005, np.array([-1.0, 0.0, 0.0])
+    centre = kp[8] + side * (half + gap)  # the human index tip 5 mm off a face of the box (a reachable one)
+    obj = matrix_to_pose(pose_to_matrix([*centre, 1, 0, 0, 0]))
+    plain = KinematicRetargeter(spec, RetargetOptions(wrist="fixed", tip_offset="surface", lowpass_cutoff_hz=0))
+    opts = RetargetOptions(wrist="fixed", tip_offset="surface", lowpass_cutoff_hz=0, contact_targets=True)
+    r = KinematicRetargeter(spec, opts, obstacle=_box_object((half,) * 3))
+    for k in range(10):
+        plain.push(frame(kp, t=k / 30))
+        target = r.push(frame(kp, t=k / 30), obj)
+    ref = r.reference
+    index = next(row for row, human, _ in ref._contact_rows if human == 8)
+    goal = kp[8] + side * (gap + opts.contact_squeeze_m)  # on that face, 10 mm inside
+    goal_ik = ref.T_ik_wrist0[:3, :3] @ goal + ref.T_ik_wrist0[:3, 3]
+    np.testing.assert_allclose(ref._targets[index], goal_ik, atol=1e-6)
+    assert "contact:index" in target.flags
+    assert np.linalg.norm(ref.keypoint_positions()[index] - goal_ik) < 0.002  # reached: the finger may enter
+    # the plain reference scales the same tip 1.25x about the wrist: centimetres from the object
+    assert np.linalg.norm(plain.reference.keypoint_positions()[index] - goal_ik) > 0.02
+    far = [row for row, human, _ in ref._contact_rows if human in (16, 20)]
+    np.testing.assert_allclose(ref._targets[far], plain.reference._targets[far], atol=1e-9)
+
+
+def test_contact_targets_need_the_surface_offset_and_an_object():
+    with pytest.raises(OptionsError, match="tip_offset='surface'"):
+        RetargetOptions(contact_targets=True)
+    with pytest.raises(T2RError, match="contact_targets need the object"):
+        KinematicRetargeter("leap", RetargetOptions(tip_offset="surface", contact_targets=True))
+    with pytest.raises(OptionsError, match="contact_open_m"):
+        RetargetOptions(tip_offset="surface", contact_targets=True, contact_open_m=0.01)
 
 
 # -- pinch ---------------------------------------------------------------------------------------------
