@@ -2,7 +2,8 @@
 
 Per demonstration (all streams resampled onto one clock at ``rate_hz``):
 
-1. retarget the human hand motion with a registered retargeter (``kinematic`` by default);
+1. retarget the human hand motion: ``kinematic`` (the default; the hand motion alone), ``kinematic:contact``
+   (object-aware: fingertips the human holds on the object are put on it) or a teacher (``teacher:RUN``);
 2. rebuild the demonstration's task scene (``task``, ``object``, ``seed`` in its metadata) and reconstruct the
    robot contacts ``c_R`` (tracked: the object on its tracked pose; free: the object by physics);
 3. *preference alignment*: ``c_R`` against the human's binarised touch aligned to the hand's regions;
@@ -71,6 +72,44 @@ def scene_builder(demo: Demo) -> Callable:
     return lambda scene: task.build(scene, object=obj, seed=seed, randomize=randomize)
 
 
+def task_object(demo: Demo):
+    """The demonstration's object alone (a `mujoco.MjSpec`: its collision geoms in one body, the object frame),
+    rebuilt from its task scene: what an object-aware retargeter knows of it (`RetargetOptions.contact_targets`)."""
+    import mujoco
+
+    from t2r_toolkit.reference import object_spec
+
+    scene = mujoco.MjSpec()
+    instance = scene_builder(demo)(scene)
+    model = scene.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    return object_spec(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, instance.object_body))
+
+
+REFERENCES = {"kinematic": "hand", "kinematic:contact": "contact"}
+"""`t2r eval --retargeter` names of the kinematic references: from the hand motion alone, or object-aware."""
+
+
+def demo_reference(spec: HandSpec, raw: Demo, demo: Demo, valid: np.ndarray, *, reference: str = "hand",
+                   progress: Callable[[int, int], None] | None = None):
+    """The kinematic reference of the ``valid`` frames of ``demo`` (``raw`` resampled): ``hand`` retargets the hand
+    motion alone; ``contact`` also gets the object (its pose each frame, its geometry from the task scene) and puts
+    the fingertips the human holds on the object onto it (`RetargetOptions.contact_targets`)."""
+    from t2r_toolkit.reference import RetargetOptions
+    from t2r_toolkit.retarget import retarget_keypoints
+
+    if reference not in ("hand", "contact"):
+        raise T2RError(f"reference {reference!r}: expected 'hand' or 'contact'")
+    kw = {}
+    if reference == "contact":
+        kw = {"options": RetargetOptions(tip_offset="surface", contact_targets=True), "obstacle": task_object(raw),
+              "object_poses": demo["/object/pose"].data[valid].astype(float)}
+    return retarget_keypoints(spec, demo["/human/keypoints"].data[valid], wrist=demo["/human/wrist"].data[valid],
+                              t=demo["/human/keypoints"].t[valid], source=str(raw.path or "demo"), progress=progress,
+                              **kw)
+
+
 def zero_order_hold(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Zero-order hold of ``values`` (N, ...) sampled at ``t_src`` onto ``t``; before the first sample: the first."""
     order = np.argsort(t_src, kind="stable")
@@ -111,8 +150,6 @@ def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = 
                   rate_hz: float = DEFAULT_RATE_HZ, threshold: float = CONTACT_THRESHOLD_N,
                   progress: Callable[[int, int], None] | None = None) -> DemoEvaluation:
     """Evaluate one demonstration on one hand."""
-    from t2r_toolkit.retarget import retarget_keypoints
-
     raw = path if isinstance(path, Demo) else read_demo(path)
     name = Path(raw.path).stem if raw.path else "demo"
     for topic in ("/human/keypoints", "/human/wrist", "/object/pose"):
@@ -121,8 +158,9 @@ def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = 
     teacher = retargeter.partition(":")[2] if retargeter.startswith("teacher:") else None
     if teacher is not None and mode != "free":
         raise T2RError(f"{retargeter}: a teacher is evaluated in free dynamics (the paper's protocol): pass --mode free")
-    if teacher is None and retargeter != "kinematic":
-        raise T2RError(f"retargeter {retargeter!r}: expected 'kinematic' or 'teacher:RUN' (a `t2r teach` run folder)")
+    if teacher is None and retargeter not in REFERENCES:
+        raise T2RError(f"retargeter {retargeter!r}: expected {', '.join(map(repr, REFERENCES))} or 'teacher:RUN' "
+                       "(a `t2r teach` run folder)")
     demo = raw.resample(rate_hz)
     valid = np.ones(len(demo["/human/keypoints"].t), bool)
     for topic in ("/human/keypoints", "/human/wrist", "/object/pose", "/human/taxels"):
@@ -132,8 +170,7 @@ def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = 
         raise T2RError(f"{raw.path or 'demo'}: the streams do not overlap in time")
     t = demo["/human/keypoints"].t[valid]
     if teacher is None:
-        ref = retarget_keypoints(spec, demo["/human/keypoints"].data[valid], wrist=demo["/human/wrist"].data[valid],
-                                 t=t, source=str(raw.path or "demo"), progress=progress)
+        ref = demo_reference(spec, raw, demo, valid, reference=REFERENCES[retargeter], progress=progress)
     else:  # the teacher's closed-loop targets on this demonstration's reference (t2r_toolkit.teacher.export)
         from t2r_toolkit.teacher.export import teacher_reference
 

@@ -50,6 +50,23 @@ def test_free_mode_scores_completion_and_object_error(pick_demo):
     assert ev.object_error is not None and ev.object_error["reference_motion_mm"] > 50  # the cube was carried
 
 
+def test_the_object_aware_reference_presses_where_the_plain_one_opens_the_pinch(pick_demo):
+    """Scaled 1.25x about the wrist, the human's pinch of the cube is too wide for LEAP's tips to press; with the
+    fingertips the human holds on the cube put on it (`kinematic:contact`), the free replay lifts it."""
+    import mujoco
+
+    from t2r_toolkit.evaluate import task_object
+
+    obj = task_object(read_demo(pick_demo)).compile()
+    assert obj.ngeom == 1 and obj.geom_type[0] == mujoco.mjtGeom.mjGEOM_BOX
+    np.testing.assert_allclose(obj.geom_size[0], 0.03, atol=0.01)  # the 6 cm cube, within the task's jitter
+    spec = get_plugins().hands.get("leap")
+    plain = evaluate_demo(pick_demo, spec, mode="free")
+    aware = evaluate_demo(pick_demo, spec, mode="free", retargeter="kinematic:contact")
+    assert aware.completion == 1.0 and plain.completion < 0.5
+    assert aware.preference.row()["recall_pct"] > plain.preference.row()["recall_pct"] + 20
+
+
 def test_tactile_fidelity_against_recorded_robot_touch(tmp_path, pick_demo):
     """A copy of the demo with TwinTac/FSR streams whose contacts equal the reconstruction: fidelity F1 = 100 %."""
     spec = get_plugins().hands.get("leap")
