@@ -4,7 +4,8 @@
                                        [--variants full no_tactile no_curriculum] [--eval-only]
 
 1. demonstrations: ``--demos``, or ``t2r demo synth --task pick --object cube --seed 1 --count 4``;
-2. the baseline: the kinematic reference replayed in free dynamics (``t2r eval --mode free``);
+2. the baselines: the kinematic references replayed in free dynamics (``t2r eval --mode free``), from the hand
+   motion alone (``kinematic``) and object-aware (``kinematic:contact``, the reference the teachers learn on);
 3. one teacher per variant with the ``cpu`` preset: ``full`` (tactile reward + curriculum), ``no_tactile``
    (λ2 = 0), ``no_curriculum`` (free dynamics from the start); a run folder that exists is resumed or reused;
 4. every teacher scored like the baseline (``t2r eval --retargeter teacher:RUN --mode free``): preference-alignment
@@ -170,9 +171,10 @@ def main() -> None:
     results.update({"benchmark": "teacher_repro", "task": "pick", "object": "cube", "hand": spec.name,
                     "demos": [f.name for f in files], "preset": "cpu", "cpu_count": os.cpu_count()})
     results.pop("iterations", None)
-    if "kinematic_free" not in results or not args.eval_only:
-        results["kinematic_free"] = evaluate_all(files, spec, "kinematic")
-        print("kinematic", json.dumps(results["kinematic_free"]["preference"]), file=sys.stderr)
+    for key, retargeter in (("kinematic_free", "kinematic"), ("kinematic_contact_free", "kinematic:contact")):
+        if key not in results or not args.eval_only:
+            results[key] = evaluate_all(files, spec, retargeter)
+            print(retargeter, json.dumps(results[key]["preference"]), file=sys.stderr)
     variants = results.setdefault("variants", {})
     if "zero_residual_episode_reward" not in results or not args.eval_only:
         results["zero_residual_episode_reward"] = zero_residual_reward(spec, files, demos)

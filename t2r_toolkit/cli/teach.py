@@ -72,6 +72,9 @@ def teach(
     object_name: Annotated[str | None, typer.Option("--object", help="Train on this object only "
                                                                       "(default: the demonstrations' one).")] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="Training seed (default: the preset's).")] = None,
+    reference: Annotated[str, typer.Option("--reference", help="contact (object-aware kinematic reference: tips the "
+                                                               "human holds on the object are put on it) or hand "
+                                                               "(the hand motion alone).")] = "contact",
     resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --out from its last checkpoint.")]
     = False,
 ) -> None:
@@ -83,7 +86,8 @@ def teach(
 
     spec = get_plugins().hands.get(hand)
     get_plugins()["tasks"].get(task)
-    config = make_preset(preset, no_tactile=no_tactile, no_curriculum=no_curriculum, iterations=iterations, seed=seed)
+    config = make_preset(preset, no_tactile=no_tactile, no_curriculum=no_curriculum, iterations=iterations, seed=seed,
+                         reference=reference)
     progress = _Progress()
     result = run_teach(spec, demos, out=out, config=config, task=task, object=object_name, resume=resume,
                        progress=progress, data_progress=progress.data)

@@ -138,8 +138,17 @@ class PPOConfig(StrictModel):
     save_interval: Annotated[int, Field(ge=1)] = 50
 
 
+REFERENCES = ("contact", "hand")
+"""`TeacherConfig.reference` values."""
+
+
 class TeacherConfig(StrictModel):
     preset: str = "paper"
+    reference: Literal["hand", "contact"] = "contact"
+    """The kinematic reference the residual is added to: ``contact`` (object-aware: the fingertips the human holds
+    on the object are put on it, `t2r eval --retargeter kinematic:contact`) or ``hand`` (the hand motion alone,
+    ``kinematic``). Measured on synthetic pick (LEAP, 4 demonstrations, free replay): ``hand`` opens the human's
+    pinch by the hand scale and completes 1 of 4 (F1 23 %); ``contact`` completes 3 of 4 (F1 55 %)."""
     env: EnvConfig = EnvConfig()
     reward: RewardConfig = RewardConfig()
     curriculum: CurriculumConfig = CurriculumConfig()
@@ -205,7 +214,7 @@ PRESETS: dict[str, TeacherConfig] = {
 
 
 def preset(name: str, *, no_tactile: bool = False, no_curriculum: bool = False, iterations: int | None = None,
-           seed: int | None = None) -> TeacherConfig:
+           seed: int | None = None, reference: str | None = None) -> TeacherConfig:
     """A preset with the ablation switches applied (``--no-tactile``: λ2 = 0; ``--no-curriculum``: all free)."""
     if name not in PRESETS:
         raise UnknownNameError("teacher preset", name, list(PRESETS))
@@ -219,4 +228,8 @@ def preset(name: str, *, no_tactile: bool = False, no_curriculum: bool = False, 
         changes["iterations"] = iterations
     if seed is not None:
         changes["seed"] = seed
+    if reference is not None:
+        if reference not in REFERENCES:
+            raise UnknownNameError("teacher reference", reference, list(REFERENCES))
+        changes["reference"] = reference
     return cfg.changed(**changes) if changes else cfg

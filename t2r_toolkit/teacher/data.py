@@ -6,8 +6,8 @@ touch aligned to the hand's regions, and how to rebuild its scene.
     data.save(run / "teacher_data.npz"); TeacherData.load(...)
 
 Every demonstration goes through the steps `t2r eval` uses (resample to ``rate_hz``, the frames where all streams
-are valid, `retarget_keypoints` with the free wrist, `human_touch` -> `align_to_hand`), so a teacher and the
-kinematic baseline see the same reference. Tests and other producers may build `TeacherData` from arrays directly.
+are valid, `demo_reference` with the free wrist (object-aware by default), `human_touch` -> `align_to_hand`), so a
+teacher and the kinematic baseline (``t2r eval --retargeter kinematic:contact``) see the same reference. Tests and other producers may build `TeacherData` from arrays directly.
 """
 
 from __future__ import annotations
@@ -191,12 +191,12 @@ def _object_of(demo, task) -> str:
     return task.object_config(None if name is None else str(name))[0]
 
 
-def reference_from_demo(path: str | Path, spec: HandSpec, *, rate_hz: float = 30.0, raw=None,
+def reference_from_demo(path: str | Path, spec: HandSpec, *, rate_hz: float = 30.0, raw=None, reference: str = "contact",
                         progress: Callable[[int, int], None] | None = None) -> DemoReference:
     """The `DemoReference` of one demonstration file (``raw``: its `Demo`, when already read), built the way
-    `t2r eval` builds its reference."""
+    `t2r eval` builds its reference (``reference``: ``contact`` or ``hand``, see `TeacherConfig.reference`)."""
     from t2r_toolkit.demo import read_demo
-    from t2r_toolkit.retarget import retarget_keypoints
+    from t2r_toolkit.evaluate import demo_reference
     from t2r_toolkit.sensors.robot_tactile import align_to_hand
     from t2r_toolkit.touch import human_touch
 
@@ -219,12 +219,11 @@ def reference_from_demo(path: str | Path, spec: HandSpec, *, rate_hz: float = 30
     if valid.sum() < 2:
         raise TeacherDataError(f"{path}: the streams do not overlap in time")
     t = demo["/human/keypoints"].t[valid]
-    ref = retarget_keypoints(spec, demo["/human/keypoints"].data[valid], wrist=demo["/human/wrist"].data[valid], t=t,
-                             source=str(path), progress=progress)
-    human = align_to_hand(human_touch(demo).contact[valid], spec)
     meta = raw.metadata
     if "seed" not in meta:
         raise TeacherDataError(f"{path}: metadata lacks 'seed': the task scene cannot be rebuilt")
+    ref = demo_reference(spec, raw, demo, valid, reference=reference, progress=progress)
+    human = align_to_hand(human_touch(demo).contact[valid], spec)
     return DemoReference(name=path.stem, t=t - t[0], q_ref=ref.q, q_base_ref=ref.q_base,
                               object_pose=demo["/object/pose"].data[valid].astype(float),
                               human_contact=np.asarray(human, bool), seed=int(meta["seed"]),
@@ -233,7 +232,7 @@ def reference_from_demo(path: str | Path, spec: HandSpec, *, rate_hz: float = 30
 
 
 def teacher_data_from_demos(demos: str | Path | Sequence[str | Path], spec: HandSpec, *, task: str | None = None,
-                            object: str | None = None, rate_hz: float = 30.0,
+                            object: str | None = None, rate_hz: float = 30.0, reference: str = "contact",
                             progress: Callable[[str, int, int], None] | None = None) -> TeacherData:
     """`TeacherData` from demonstration files: all of one task and one object (``object=None``: the demos')."""
     from t2r_toolkit.demo import read_demo
@@ -264,7 +263,7 @@ def teacher_data_from_demos(demos: str | Path | Sequence[str | Path], spec: Hand
         raise TeacherDataError(f"demonstrations recorded for another object than {wanted!r}: {', '.join(wrong)}")
     for path in files:
         cb = None if progress is None else (lambda done, total, _p=path: progress(_p.name, done, total))
-        refs.append(reference_from_demo(path, spec, rate_hz=rate_hz, raw=raws[path], progress=cb))
+        refs.append(reference_from_demo(path, spec, rate_hz=rate_hz, raw=raws[path], reference=reference, progress=cb))
     data = TeacherData(hand=spec.name, task=next(iter(tasks)), object=wanted, regions=tuple(spec.region_names),
                        rate_hz=rate_hz, demos=tuple(refs))
     data.check(spec)

@@ -90,7 +90,8 @@ def teacher_reference(run: str | Path, raw, spec, *, t: np.ndarray, rate_hz: flo
     sha = file_sha256(raw.path) if raw.path is not None and Path(raw.path).is_file() else None
     known = [d for d in teacher.data.demos if sha and d.sha256 == sha and d.frames == len(t)]
     # a training demonstration: the very reference the teacher learned residuals on; otherwise retarget it now
-    ref = known[0] if known else reference_from_demo(raw.path or "demo", spec, rate_hz=rate_hz, raw=raw)
+    ref = known[0] if known else reference_from_demo(raw.path or "demo", spec, rate_hz=rate_hz, raw=raw,
+                                                     reference=teacher.config.reference)
     if ref.frames != len(t):
         raise T2RError(f"{raw.path or 'demo'}: {ref.frames} reference frames against {len(t)} evaluated frames")
     rollout: Rollout = teacher.rollouts(replace(teacher.data, demos=(ref,)))[0]

@@ -147,7 +147,7 @@ def teach(spec: HandSpec, demos, *, out: str | Path, config: TeacherConfig, task
     else:
         _check_new(run)
         data = teacher_data_from_demos(files, spec, task=task, object=object, rate_hz=config.env.rate_hz,
-                                       progress=data_progress)
+                                       reference=config.reference, progress=data_progress)
     return train(spec, data, config, run.path, resume=resume, progress=progress)
 
 
