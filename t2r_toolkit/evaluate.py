@@ -75,12 +75,17 @@ def scene_builder(demo: Demo) -> Callable:
 def task_object(demo: Demo):
     """The demonstration's object alone (a `mujoco.MjSpec`: its collision geoms in one body, the object frame),
     rebuilt from its task scene: what an object-aware retargeter knows of it (`RetargetOptions.contact_targets`)."""
+    return scene_object(scene_builder(demo))
+
+
+def scene_object(build: Callable):
+    """The object of the task scene that ``build(scene)`` adds (see `scene_builder`), alone, as a `mujoco.MjSpec`."""
     import mujoco
 
     from t2r_toolkit.reference import object_spec
 
     scene = mujoco.MjSpec()
-    instance = scene_builder(demo)(scene)
+    instance = build(scene)
     model = scene.compile()
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)

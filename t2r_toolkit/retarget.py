@@ -354,6 +354,20 @@ def retarget_demo(demo, hand: HandSpec | str, options: RetargetOptions | None = 
                               obstacle=obstacle, source=str(demo.path or "demo"), progress=progress)
 
 
+def contact_retargeter(hand: HandSpec | str, *, obstacle) -> KinematicRetargeter:
+    """The object-aware kinematic reference (``kinematic:contact``): fingertips the human holds on the object are
+    put on it (`RetargetOptions.contact_targets`); ``push`` needs the object pose with every frame."""
+    from t2r_toolkit.reference import RetargetOptions
+
+    return KinematicRetargeter(hand, RetargetOptions(tip_offset="surface", contact_targets=True), obstacle=obstacle)
+
+
+contact_retargeter.needs_object = True
+"""A retargeter factory with this attribute is called ``factory(spec, obstacle=object MjSpec)`` and pushed
+``(frame, object_pose)``; others are called ``factory(spec)`` and pushed ``frame``."""
+
+
 @hookimpl
 def t2r_retargeters(register):
     register("kinematic", KinematicRetargeter)
+    register("kinematic:contact", contact_retargeter)

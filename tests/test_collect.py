@@ -249,6 +249,30 @@ def test_a_signal_finalises_the_open_episode(pick, tmp_path, sig):
 
 
 
+def test_the_object_aware_retargeter_gets_the_tracked_pose_live(pick, tmp_path):
+    """``--retargeter kinematic:contact``: built with the task's object, pushed the tick's object pose, its
+    fingertips drawn onto the cube while the human holds it; the episode still replays exactly offline."""
+    opt = CollectOptions(hands=("leap",), sources=(f"replay:{pick}",), out=tmp_path, duration=3.0, episodes=1,
+                         retargeter="kinematic:contact")
+    collector = Collector(opt)
+    hand = collector.hands[0]
+    assert hand.needs_object and hand.retargeter.reference.surface is not None
+    flags, push = [], hand.worker._push
+
+    def spy(frame, pose):
+        assert pose.shape == (7,)
+        target = push(frame, pose)
+        flags.extend(target.flags)
+        return target
+
+    hand.worker._push = spy
+    summaries = collector.run()
+    assert any(f.startswith("contact:") for f in flags), set(flags)
+    demo = read_demo(summaries[0].path)
+    contacts, _ = replay_offline(demo, "leap_right", "leap")
+    np.testing.assert_array_equal(demo["/robot/leap_right/contacts"].data, contacts)
+
+
 def test_retarget_worker_never_holds_a_tick_for_a_slow_frame():
     """A fast frame's target lands within the deadline; a slow one (a cold start) does not hold the caller past it,
     lands later, and only the newest of the frames submitted meanwhile is retargeted; errors reach the caller.

@@ -30,7 +30,9 @@ def collect(
     hand: Annotated[list[str] | None, typer.Option("--hand", help="Target hand (repeat for several side by side).")] = None,
     source: Annotated[list[str] | None, typer.Option(
         "--source", help=f"Sensor driver URI (repeat to fuse several); default {DEFAULT_SOURCE}.")] = None,
-    retargeter: Annotated[str, typer.Option(help="Registered retargeter.")] = "kinematic",
+    retargeter: Annotated[str, typer.Option(help="Registered retargeter: kinematic (the hand motion alone) or "
+                                                 "kinematic:contact (object-aware: fingertips the human holds on the "
+                                                 "tracked object are put on it).")] = "kinematic",
     task: Annotated[str | None, typer.Option(help="Task scene; default: the one the sources name.")] = None,
     object_name: Annotated[str | None, typer.Option("--object", help="Object of the task.")] = None,
     seed: Annotated[int | None, typer.Option(help="Scene seed; default: the sources' seed, else 0.")] = None,

@@ -29,10 +29,11 @@ class RetargetWorker:
     ms on the first frame and on re-acquisition) lands in a later tick, and the ticks meanwhile go on with the last
     target. An exception raised by the retargeter is re-raised by `take` on the tick's thread."""
 
-    def __init__(self, name: str, push: Callable[[HandMotionFrame], Any]):
+    def __init__(self, name: str, push: Callable[..., Any]):
         self._push = push
         self._cond = threading.Condition()
-        self._job: HandMotionFrame | None = None
+        self._job: tuple | None = None
+        """(frame,) or (frame, object pose): the arguments of the next push."""
         self._busy = False
         self._fresh = False
         """The job waiting was submitted to an idle worker (the tick may wait for it)."""
@@ -41,10 +42,11 @@ class RetargetWorker:
         self._thread = threading.Thread(target=self._run, name=f"retarget {name}", daemon=True)
         self._thread.start()
 
-    def submit(self, frame: HandMotionFrame) -> None:
+    def submit(self, frame: HandMotionFrame, *args) -> None:
+        """Retarget ``frame`` (with ``args``, the object pose of an object-aware retargeter) next."""
         with self._cond:
             self._fresh = not self._busy
-            self._job = frame
+            self._job = (frame, *args)
             self._cond.notify_all()
 
     def take(self, deadline: float) -> tuple[bool, Any] | None:
@@ -71,9 +73,9 @@ class RetargetWorker:
                     self._cond.wait()
                 if self._stop:
                     return
-                frame, self._job, self._busy = self._job, None, True
+                job, self._job, self._busy = self._job, None, True
             try:
-                result = (True, self._push(frame))
+                result = (True, self._push(*job))
             except Exception as exc:  # noqa: BLE001 - handed to the tick, which decides
                 result = (False, exc)
             with self._cond:
@@ -94,9 +96,14 @@ class HandSim:
         self.state: ContactState | None = None
         self.errors: dict[str, int] = {}
         self.worker = RetargetWorker(label, retargeter.push)
+        self.needs_object = bool(getattr(retargeter, "has_object", False))
+        """The retargeter is object-aware: it is pushed the tracked object pose with every frame."""
 
-    def submit(self, frame: HandMotionFrame) -> None:
-        self.worker.submit(frame)
+    def submit(self, frame: HandMotionFrame, object_pose: np.ndarray) -> None:
+        if self.needs_object:
+            self.worker.submit(frame, object_pose)
+        else:
+            self.worker.submit(frame)
 
     def take(self, deadline: float) -> None:
         """Adopt the worker's newest target, if one is ready by ``deadline``."""

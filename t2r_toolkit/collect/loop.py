@@ -113,8 +113,9 @@ class Collector:
             for item in opt.sources:
                 self.sources.append(self._open(item))
             self.scene = self._scene()
-            self.hands = [HandSim(label, spec, factory(spec), self.scene["build"])
-                          for label, spec in zip(_labels([s.name for s in specs]), specs)]
+            obstacle = self._object_model() if getattr(factory, "needs_object", False) else None
+            self.hands = [HandSim(label, spec, factory(spec) if obstacle is None else factory(spec, obstacle=obstacle),
+                                  self.scene["build"]) for label, spec in zip(_labels([s.name for s in specs]), specs)]
             self.touch = self._touch()
         except BaseException:
             for s in self.sources:
@@ -186,6 +187,12 @@ class Collector:
         randomize = bool(self._meta("randomize")) if same and self._meta("randomize") is not None else True
         return {"task": task.name, "object": obj, "seed": seed, "randomize": randomize, "source": self._scene_keys(),
                 "build": lambda scene: task.build(scene, object=obj, seed=seed, randomize=randomize)}
+
+    def _object_model(self):
+        """The task object alone (an MjSpec), for an object-aware retargeter."""
+        from t2r_toolkit.evaluate import scene_object
+
+        return scene_object(self.scene["build"])
 
     def _scene_keys(self) -> tuple:
         return tuple(self._meta(k) for k in ("task", "object", "seed", "randomize"))
@@ -325,7 +332,7 @@ class Collector:
             self._last_hand = key
             if hand_frame.side == self.side:
                 for h in self.hands:
-                    h.submit(hand_frame)
+                    h.submit(hand_frame, pose)
             elif not self._other_side:
                 log.warning("hand motion of the %s hand ignored: the hands are %s hands", hand_frame.side, self.side)
                 self._other_side += 1
