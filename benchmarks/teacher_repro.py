@@ -187,6 +187,11 @@ def main() -> None:
         info["training"] = training_info(run)
         info["teacher_free"] = evaluate_all(files, spec, f"teacher:{run}")
         info["checkpoints"] = checkpoint_curve(run, RewardConfig())
+        # model selection on the training demonstrations: the checkpoint with the best free episode reward
+        best = max(info["checkpoints"], key=lambda c: c["episode_reward"])
+        path = run / f"model_{best['it']}.pt"
+        info["best_checkpoint"] = {"it": best["it"], "episode_reward": best["episode_reward"],
+                                   **evaluate_all(files, spec, f"teacher:{path}")}
         variants[name] = info
         print(name, json.dumps(info["teacher_free"]["preference"]), info["teacher_free"]["object_error_pct"],
               file=sys.stderr)

@@ -75,7 +75,8 @@ def teacher_reference(run: str | Path, raw, spec, *, t: np.ndarray, rate_hz: flo
     from t2r_toolkit.tasks import get_task
     from t2r_toolkit.teacher.data import file_sha256, reference_from_demo
 
-    teacher = Teacher.load(run)
+    run = Path(run)
+    teacher = Teacher.load(run.parent, run) if run.suffix == ".pt" else Teacher.load(run)  # RUN or RUN/model_<it>.pt
     meta = raw.metadata
     task = str(meta.get("task"))
     obj = get_task(task).object_config(meta.get("object"))[0] if meta.get("task") else None

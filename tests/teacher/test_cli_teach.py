@@ -37,6 +37,7 @@ def test_teach_writes_a_run_that_names_its_inputs(run, demos):
     assert [i["path"] for i in manifest["inputs"]] == [str(demos / "pick_cube_0.mcap"), str(demos / "pick_cube_1.mcap")]
     assert all(len(i["sha256"]) == 64 for i in manifest["inputs"]) and manifest["inputs"][0]["frames"] == 44
     assert (run / "model_0.pt").is_file() and (run / "rewards.png").is_file()
+    assert manifest["settings"]["reference"] == "contact"  # the object-aware kinematic reference, by default
 
 
 def test_teach_refuses_an_existing_run_and_changed_settings_in_one_line(run, demos):
@@ -63,6 +64,11 @@ def test_eval_runs_the_teacher_in_free_dynamics(run, demos):
         evaluate_demo(path, leap(), retargeter=f"teacher:{run}")
     with pytest.raises(T2RError, match="no teacher checkpoint for object|not a teacher run"):
         evaluate_demo(path, leap(), retargeter=f"teacher:{run.parent / 'nothing'}", mode="free")
+    # one checkpoint by name (RUN/model_<it>.pt); here the only one, so the same rollout
+    named = evaluate_demo(path, leap(), retargeter=f"teacher:{run / 'model_0.pt'}", mode="free")
+    np.testing.assert_array_equal(named.robot, ev.robot)
+    with pytest.raises(T2RError, match="no such teacher checkpoint"):
+        evaluate_demo(path, leap(), retargeter=f"teacher:{run / 'model_9.pt'}", mode="free")
 
 
 def test_demonstrations_of_another_object_or_hand_are_refused(demos, tmp_path):
