@@ -7,7 +7,8 @@
 2. the baselines: the kinematic references replayed in free dynamics (``t2r eval --mode free``), from the hand
    motion alone (``kinematic``) and object-aware (``kinematic:contact``, the reference the teachers learn on);
 3. one teacher per variant with the ``cpu`` preset: ``full`` (tactile reward + curriculum), ``no_tactile``
-   (λ2 = 0), ``no_curriculum`` (free dynamics from the start); a run folder that exists is resumed or reused;
+   (λ2 = 0), ``no_curriculum`` (free dynamics from the start), ``no_tactile_no_curriculum`` (both: the tactile
+   ablation without the curriculum); a run folder that exists is resumed or reused;
 4. every teacher scored like the baseline (``t2r eval --retargeter teacher:RUN --mode free``): preference-alignment
    F1 against the human's touch, object-motion error, completion;
 5. the curriculum comparison as in the paper's figure: each variant's checkpoints rolled out on the complete
@@ -32,7 +33,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "teacher_repro.json"
 PNG = ROOT / "docs" / "teacher_curves.png"
-VARIANTS = {"full": {}, "no_tactile": {"no_tactile": True}, "no_curriculum": {"no_curriculum": True}}
+VARIANTS = {"full": {}, "no_tactile": {"no_tactile": True}, "no_curriculum": {"no_curriculum": True},
+            "no_tactile_no_curriculum": {"no_tactile": True, "no_curriculum": True}}
 
 
 def synth(out: Path, count: int) -> Path:
@@ -197,11 +199,13 @@ def main() -> None:
               file=sys.stderr)
         RESULTS.write_text(json.dumps(results, indent=2) + "\n")
     # figure: training reward per step (as logged) and the free-dynamics checkpoint evaluation
-    train_rows = {name: RunFolder(args.out / "runs" / name).curves() for name in variants
+    # (the untagged variants only: other seeds and budgets are in the JSON)
+    shown = [name for name in VARIANTS if name in variants]
+    train_rows = {name: RunFolder(args.out / "runs" / name).curves() for name in shown
                   if RunFolder(args.out / "runs" / name).exists()}
     ckpt_rows = {f"{name} (free eval)": [{"env_steps": c["env_steps"], "episode_reward (free, full reward)":
-                                          c["episode_reward"]} for c in info.get("checkpoints", [])]
-                 for name, info in variants.items()}
+                                          c["episode_reward"]} for c in variants[name].get("checkpoints", [])]
+                 for name in shown}
     last = max((c["env_steps"] for info in variants.values() for c in info.get("checkpoints", [])), default=1)
     level = results["zero_residual_episode_reward"]
     ckpt_rows["kinematic reference (zero residual)"] = [

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 COLOURS = ((40, 120, 200), (220, 110, 20), (60, 160, 70), (180, 50, 60), (120, 80, 170), (100, 100, 100),
-           (0, 170, 170), (200, 60, 160))
+           (0, 170, 170), (200, 60, 160), (150, 120, 30), (20, 60, 120))
 DEFAULT_KEYS = ("reward/total", "reward/object", "reward/tactile", "reward/action", "curriculum/free_fraction",
                 "metrics/position_error_mm")
 
