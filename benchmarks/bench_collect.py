@@ -12,7 +12,8 @@ to the last), late (skipped) ticks and how many of them a tick computing past it
 loop's thread woke late for), the wake-up delays a separate sleeping process saw during the run (`WakeProbe`: what
 the machine does to any thread), p50/p95 [ms] of every stage (read, retarget, sim, record, compute = their sum
 per tick, compute_cpu = the tick thread's CPU time for them, viewer = one viewer update), viewer updates per
-second, the cores used during the run (this process, the browser's processes, every other process on the machine)
+second, the cores used during the run (this process, its retargeting processes, the browser's processes, every other
+process on the machine)
 and the load average before it. Other work on the same cores shows in the wall-time latencies; compute_cpu is what
 the loop itself costs whatever the load.
 
@@ -96,6 +97,21 @@ def group_cpu_s(pgid: int) -> float:
     return total / os.sysconf("SC_CLK_TCK")
 
 
+def pid_cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) process ``pid`` has used so far (0 when it is gone)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _children_cpu_s() -> float:
+    t = os.times()
+    return t.children_user + t.children_system
+
+
 def busy_cores() -> tuple[float, float]:
     """(busy, total) CPU time of the whole machine so far [s] (from /proc/stat)."""
     with open("/proc/stat") as f:
@@ -164,17 +180,24 @@ def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: f
             shooter = threading.Thread(target=_screenshot, args=(collector, views, client, screenshot, screenshot_at,
                                                                 shot), daemon=True)
             shooter.start()
+        # retargeting processes (several hands): their CPU before the run is their start-up; the whole of it is
+        # added to this process's children times when the loop joins them at its end
+        remote = [h.retargeter._process.pid for h in collector.hands if hasattr(h.retargeter, "_process")]
         t0, cpu0, (busy0, _) = time.monotonic(), time.process_time(), busy_cores()
+        children0, startup = _children_cpu_s(), sum(pid_cpu_s(pid) for pid in remote)
         browser0 = group_cpu_s(proc.pid) if proc is not None else 0.0
         probe = WakeProbe(1.0 / rate)
         collector.run()
         wall = time.monotonic() - t0
+        retarget_cores = (_children_cpu_s() - children0 - startup) / wall if remote else 0.0
         machine_delays = probe.result()
         loop_cores = (time.process_time() - cpu0) / wall
         browser_cores = (group_cpu_s(proc.pid) - browser0) / wall if proc is not None else 0.0
         machine = (busy_cores()[0] - busy0) / wall
-        cores = {"loop_process": round(loop_cores, 2), "browser": round(browser_cores, 2) if proc else None,
-                 "other_processes": round(max(0.0, machine - loop_cores - browser_cores), 2)}
+        cores = {"loop_process": round(loop_cores, 2),
+                 "retarget_processes": round(retarget_cores, 2) if remote else None,
+                 "browser": round(browser_cores, 2) if proc else None,
+                 "other_processes": round(max(0.0, machine - loop_cores - retarget_cores - browser_cores), 2)}
         if shooter is not None:
             shooter.join(60.0)
     finally:
@@ -278,7 +301,7 @@ def main() -> None:
                 ("compute_cpu_p95_ms", lambda r: r["latency_ms"]["compute_cpu"]["p95"]),
                 ("load_average", lambda r: r["load_average_before"]))}
             goal = GOALS[name]
-            med["goals"] = {**goal, "rate_met": med["rate_hz"] >= 0.98 * goal["rate_hz"],
+            med["goals"] = {**goal, "rate_met": med["rate_hz"] >= goal["rate_hz"],
                             "compute_p95_met": med["compute_p95_ms"] <= goal["compute_p95_ms"]}
             summary[f"{name}{'+viewer' if viewer else ''}"] = med
     result = {

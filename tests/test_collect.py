@@ -273,6 +273,38 @@ def test_the_object_aware_retargeter_gets_the_tracked_pose_live(pick, tmp_path):
     np.testing.assert_array_equal(demo["/robot/leap_right/contacts"].data, contacts)
 
 
+def test_a_remote_retargeter_gives_the_local_targets_and_raises_its_errors(pick):
+    """The retargeter in its own process (several hands' default) answers exactly as in this one; a bad frame's
+    error and a failed start reach the caller as they were raised there."""
+    from t2r_toolkit.collect.hands import RemoteRetargeter
+    from t2r_toolkit.keypoint_checks import KeypointError
+    from t2r_toolkit.retarget import KinematicRetargeter
+
+    from dataclasses import replace
+
+    from t2r_toolkit.errors import T2RError
+
+    demo = read_demo(pick)
+    kp, wrist = demo["/human/keypoints"], demo["/human/wrist"]
+    frames = [HandMotionFrame(t_device=float(kp.t[i]), t_host=float(kp.t[i]), keypoints=kp.data[i], wrist=wrist.data[i],
+                              side="right") for i in range(0, 60, 6)]
+    local = KinematicRetargeter("leap")
+    remote = RemoteRetargeter("kinematic", "leap")
+    try:
+        remote.wait_ready(60.0)
+        for f in frames:
+            a, b = local.push(f), remote.push(f)
+            np.testing.assert_array_equal(a.q, b.q)
+            np.testing.assert_array_equal(a.q_base, b.q_base)
+        with pytest.raises(KeypointError, match="labelled 'left'"):
+            remote.push(replace(frames[0], side="left"))
+    finally:
+        remote.close()
+    broken = RemoteRetargeter("kinematic", "no_such_hand")
+    with pytest.raises(T2RError, match="no_such_hand"):
+        broken.wait_ready(60.0)
+
+
 def test_retarget_worker_never_holds_a_tick_for_a_slow_frame():
     """A fast frame's target lands within the deadline; a slow one (a cold start) does not hold the caller past it,
     lands later, and only the newest of the frames submitted meanwhile is retargeted; errors reach the caller.

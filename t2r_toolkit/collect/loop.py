@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from t2r_toolkit.collect.episodes import Episode, EpisodeSummary
-from t2r_toolkit.collect.hands import HandSim
+from t2r_toolkit.collect.hands import HandSim, RemoteRetargeter
 from t2r_toolkit.collect.options import PERIOD_FRAMES, STAGES, UNKNOWN_PERIOD_STALE_S, CollectOptions
 from t2r_toolkit.collect.recorder import Recorder
 from t2r_toolkit.collect.sources import LiveTouch, Source, pose_at
@@ -114,12 +114,27 @@ class Collector:
                 self.sources.append(self._open(item))
             self.scene = self._scene()
             obstacle = self._object_model() if getattr(factory, "needs_object", False) else None
-            self.hands = [HandSim(label, spec, factory(spec) if obstacle is None else factory(spec, obstacle=obstacle),
-                                  self.scene["build"]) for label, spec in zip(_labels([s.name for s in specs]), specs)]
+            processes = opt.retarget_processes if opt.retarget_processes is not None else len(specs) > 1
+            if processes:  # started together, then waited for: each imports the toolkit and builds its IK
+                xml = None if obstacle is None else obstacle.to_xml()
+                retargeters = [RemoteRetargeter(opt.retargeter, name, obstacle_xml=xml) for name in opt.hands]
+                try:
+                    for r in retargeters:
+                        r.wait_ready(60.0)
+                except BaseException:
+                    for r in retargeters:
+                        r.close()
+                    raise
+            else:
+                retargeters = [factory(spec) if obstacle is None else factory(spec, obstacle=obstacle) for spec in specs]
+            self.hands = [HandSim(label, spec, r, self.scene["build"])
+                          for label, spec, r in zip(_labels([s.name for s in specs]), specs, retargeters)]
             self.touch = self._touch()
         except BaseException:
             for s in self.sources:
                 s.driver.close()
+            for h in getattr(self, "hands", ()):
+                h.close()
             raise
         self.instance = self.hands[0].rec.instance
         self.timings = Timings(keep=opt.keep_timings)
@@ -304,7 +319,7 @@ class Collector:
         for s in self.sources:
             s.request_stop()
         for h in self.hands:
-            h.worker.stop()
+            h.close()
         if self._viewer is not None:
             self._viewer.stop()
         for s in self.sources:
