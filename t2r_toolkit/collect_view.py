@@ -90,6 +90,7 @@ class CollectView:
                     mesh.visible = False
             self.views.append(view)
             self.highlighters.append(RegionHighlighter.for_hand(view, h.rec.hand))
+        self.labels = [h.label for h in hands]
         obj = np.asarray(inst.object.pose_world[:3], float)
         self._anchor = obj.copy()
         self._shift = np.zeros(3)
@@ -179,7 +180,12 @@ class CollectView:
             # carries the object across the table would otherwise carry each hand into its neighbour's column
             self._shift = np.r_[state.object_pose[:2] - self._anchor[:2], 0.0]
         with self.server.atomic():
-            for i, (view, highlighter, hv) in enumerate(zip(self.views, self.highlighters, state.hands)):
+            # by label: a hand whose first target has not arrived yet (an IK cold start) is not in the snapshot
+            published = {hv.label: hv for hv in state.hands}
+            for i, (view, highlighter, label) in enumerate(zip(self.views, self.highlighters, self.labels)):
+                hv = published.get(label)
+                if hv is None:
+                    continue
                 view.offset = self.offsets[i + 1] - self._shift
                 view.update(hv)  # HandView has the xpos/xquat MjView reads
                 highlighter.show(hv.contact, hv.human)

@@ -305,6 +305,36 @@ def test_a_remote_retargeter_gives_the_local_targets_and_raises_its_errors(pick)
         broken.wait_ready(60.0)
 
 
+def test_the_view_matches_hands_by_label_while_one_has_no_target_yet(pick, tmp_path):
+    """A tick publishes only the hands that have a target; the viewer must not draw one hand with another's poses
+    (LEAP and Allegro have different bodies: that raised IndexError, or drew silently wrong)."""
+    from t2r_toolkit.collect.loop import HandView, LiveState
+    from t2r_toolkit.collect_view import CollectView
+    from t2r_toolkit.viewer import serve
+
+    opt = CollectOptions(hands=("leap", "allegro_right"), sources=(f"replay:{pick}",), out=tmp_path, duration=1.0,
+                         episodes=1, retarget_processes=False)
+    collector = Collector(opt)
+    server = serve(port=0)
+    try:
+        view = CollectView(server, collector, follow_object=False)
+        leap_before = [np.array(b.frame.position) for b in view.views[0]._bodies]
+        allegro = collector.hands[1]
+        xpos = allegro.rec.data.xpos.copy() + [0.0, 0.0, 0.05]
+        hv = HandView(allegro.label, xpos, allegro.rec.data.xquat.copy(), np.zeros(8, bool), None, np.zeros(8))
+        view.update(LiveState(1, (hv,), None, None, None, "idle"))  # LEAP has no target yet
+        for body, before in zip(view.views[0]._bodies, leap_before):
+            np.testing.assert_array_equal(np.array(body.frame.position), before)
+        for body in view.views[1]._bodies:
+            np.testing.assert_allclose(np.array(body.frame.position), xpos[body.body] + view.offsets[2], atol=1e-6)
+    finally:
+        server.stop()
+        for h in collector.hands:
+            h.close()
+        for source in collector.sources:
+            source.driver.close()
+
+
 def test_retarget_worker_never_holds_a_tick_for_a_slow_frame():
     """A fast frame's target lands within the deadline; a slow one (a cold start) does not hold the caller past it,
     lands later, and only the newest of the frames submitted meanwhile is retargeted; errors reach the caller.
