@@ -15,7 +15,9 @@
    demonstrations in free dynamics, mean episode reward (the full reward, λ2 = 1, for every variant) against
    simulator steps.
 
-Writes ``benchmarks/results/teacher_repro.json`` and ``docs/teacher_curves.png`` (+ the same PNG in --out).
+Writes ``benchmarks/results/teacher_repro.json`` and ``docs/teacher_curves.png`` (+ the same PNG in --out);
+``--task rotate --object cube`` (any task and object) writes ``teacher_repro_rotate_cube.json`` and
+``teacher_curves_rotate_cube.png`` beside them.
 """
 
 from __future__ import annotations
@@ -37,10 +39,10 @@ VARIANTS = {"full": {}, "no_tactile": {"no_tactile": True}, "no_curriculum": {"n
             "no_tactile_no_curriculum": {"no_tactile": True, "no_curriculum": True}}
 
 
-def synth(out: Path, count: int) -> Path:
+def synth(out: Path, count: int, task: str = "pick", object: str = "cube") -> Path:
     demos = out / "demos"
     if not list(demos.glob("*.mcap")):
-        subprocess.run([sys.executable, "-m", "t2r_toolkit.cli", "demo", "synth", "--task", "pick", "--object", "cube",
+        subprocess.run([sys.executable, "-m", "t2r_toolkit.cli", "demo", "synth", "--task", task, "--object", object,
                         "--seed", "1", "--count", str(count), "--out", str(demos)], check=True)
     return demos
 
@@ -62,7 +64,7 @@ def evaluate_all(files, spec, retargeter: str) -> dict:
     return score([evaluate_demo(f, spec, retargeter=retargeter, mode="free") for f in files])
 
 
-def train_variant(name: str, demos: Path, run: Path, iterations: int, seed: int) -> None:
+def train_variant(name: str, demos: Path, run: Path, iterations: int, seed: int, task: str = "pick") -> None:
     from t2r_toolkit.plugins import get_plugins
     from t2r_toolkit.teacher.config import preset
     from t2r_toolkit.teacher.run import RunFolder
@@ -83,7 +85,7 @@ def train_variant(name: str, demos: Path, run: Path, iterations: int, seed: int)
                   f"T_f {100 * s.get('curriculum/free_fraction', 0):.0f}% {report.seconds_per_iteration:.1f} s/it",
                   file=sys.stderr, flush=True)
 
-    teach(spec, demos, out=run, config=config, task="pick", resume=folder.exists(), progress=progress)
+    teach(spec, demos, out=run, config=config, task=task, resume=folder.exists(), progress=progress)
     print(f"[{name}] trained in {time.monotonic() - t0:.0f} s", file=sys.stderr)
 
 
@@ -149,6 +151,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--demos", type=Path)
     ap.add_argument("--count", type=int, default=4)
+    ap.add_argument("--task", default="pick")
+    ap.add_argument("--object", default="cube")
     ap.add_argument("--iterations", type=int, default=300)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
@@ -166,11 +170,16 @@ def main() -> None:
     from t2r_toolkit.teacher.run import RunFolder
 
     args.out.mkdir(parents=True, exist_ok=True)
-    demos = args.demos or synth(args.out, args.count)
+    demos = args.demos or synth(args.out, args.count, args.task, args.object)
+    results_path, png = RESULTS, PNG
+    if (args.task, args.object) != ("pick", "cube"):  # other tasks beside the pick results, not over them
+        suffix = f"_{args.task}_{args.object}"
+        results_path = RESULTS.with_name(f"teacher_repro{suffix}.json")
+        png = PNG.with_name(f"teacher_curves{suffix}.png")
     files = demo_files(demos)
     spec = get_plugins().hands.get("leap")
-    results = json.loads(RESULTS.read_text()) if RESULTS.is_file() else {}
-    results.update({"benchmark": "teacher_repro", "task": "pick", "object": "cube", "hand": spec.name,
+    results = json.loads(results_path.read_text()) if results_path.is_file() else {}
+    results.update({"benchmark": "teacher_repro", "task": args.task, "object": args.object, "hand": spec.name,
                     "demos": [f.name for f in files], "preset": "cpu", "cpu_count": os.cpu_count()})
     results.pop("iterations", None)
     for key, retargeter in (("kinematic_free", "kinematic"), ("kinematic_contact_free", "kinematic:contact")):
@@ -185,7 +194,7 @@ def main() -> None:
         run = args.out / "runs" / name
         info = variants.get(name, {})
         if not args.eval_only:
-            train_variant(variant, demos, run, args.iterations, args.seed)
+            train_variant(variant, demos, run, args.iterations, args.seed, args.task)
         info["training"] = training_info(run)
         info["teacher_free"] = evaluate_all(files, spec, f"teacher:{run}")
         info["checkpoints"] = checkpoint_curve(run, RewardConfig())
@@ -197,7 +206,7 @@ def main() -> None:
         variants[name] = info
         print(name, json.dumps(info["teacher_free"]["preference"]), info["teacher_free"]["object_error_pct"],
               file=sys.stderr)
-        RESULTS.write_text(json.dumps(results, indent=2) + "\n")
+        results_path.write_text(json.dumps(results, indent=2) + "\n")
     # figure: training reward per step (as logged) and the free-dynamics checkpoint evaluation
     # (the untagged variants only: other seeds and budgets are in the JSON)
     shown = [name for name in VARIANTS if name in variants]
@@ -216,10 +225,10 @@ def main() -> None:
     curves_png(args.out / "teacher_curves.png", {**train_rows, **ckpt_rows},
                keys=("training reward/step", "episode_reward (free, full reward)", "reward/tactile",
                      "curriculum/free_fraction", "metrics/position_error_mm"), x_key="env_steps",
-               title="synthetic pick (cube), LEAP, cpu preset: teacher variants")
-    PNG.parent.mkdir(exist_ok=True)
-    PNG.write_bytes((args.out / "teacher_curves.png").read_bytes())
-    RESULTS.write_text(json.dumps(results, indent=2) + "\n")
+               title=f"synthetic {args.task} ({args.object}), LEAP, cpu preset: teacher variants")
+    png.parent.mkdir(exist_ok=True)
+    png.write_bytes((args.out / "teacher_curves.png").read_bytes())
+    results_path.write_text(json.dumps(results, indent=2) + "\n")
 
 
 if __name__ == "__main__":
