@@ -1,6 +1,6 @@
 """A small-scale reproduction of the paper's teacher results on synthetic pick, on this CPU.
 
-    python benchmarks/teacher_repro.py --out /tmp/t2r_repro [--demos DIR] [--iterations 300]
+    python benchmarks/teacher_repro.py --out runs/repro [--demos DIR] [--iterations 300]
                                        [--variants full no_tactile no_curriculum] [--eval-only]
 
 1. demonstrations: ``--demos``, or ``t2r demo synth --task pick --object cube --seed 1 --count 4``;
