@@ -17,7 +17,7 @@ process on the machine)
 and the load average before it. Other work on the same cores shows in the wall-time latencies; compute_cpu is what
 the loop itself costs whatever the load.
 
-    python benchmarks/bench_collect.py [--repeats 3] [--out benchmarks/results/collect.json]
+    python benchmarks/bench_collect.py [--repeats 3] [--out benchmarks/results/collect.json] [--retargeter NAME]
                                        [--screenshot docs/img/collect_pick.png]
 """
 
@@ -155,10 +155,11 @@ class WakeProbe:
                 "ticks_such_delays_skip": int(np.sum(np.floor(late / self.period)))}
 
 
-def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: float,
+def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: float, retargeter: str = "kinematic",
         screenshot: Path | None = None, screenshot_at: float = 5.0) -> dict:
     load = os.getloadavg()[0]
-    opt = CollectOptions(hands=hands, sources=(source,), out=out, episodes=1, rate_hz=rate, keep_timings=True)
+    opt = CollectOptions(hands=hands, sources=(source,), out=out, episodes=1, rate_hz=rate, keep_timings=True,
+                         retargeter=retargeter)
     server = proc = None
     views: list[CollectView] = []
     try:
@@ -258,6 +259,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "collect.json")
     parser.add_argument("--rate", type=float, default=60.0)
+    parser.add_argument("--retargeter", default="kinematic", help="registered retargeter (e.g. kinematic:contact)")
     parser.add_argument("--screenshot", type=Path, default=None,
                         help="PNG of the viewer (human, LEAP, the second hand) during one more, untimed pick")
     parser.add_argument("--only", choices=("leap", "three"), default=None)
@@ -277,7 +279,8 @@ def main() -> None:
                 if viewer and not CHROMIUM.exists():
                     continue
                 for repeat in range(args.repeats):
-                    r = run(hands, source, folder / f"{name}_{int(viewer)}_{repeat}", viewer=viewer, rate=args.rate)
+                    r = run(hands, source, folder / f"{name}_{int(viewer)}_{repeat}", viewer=viewer, rate=args.rate,
+                            retargeter=args.retargeter)
                     r["config"], r["repeat"] = name, repeat
                     runs.append(r)
                     lat = r["latency_ms"]
@@ -305,7 +308,7 @@ def main() -> None:
                             "compute_p95_met": med["compute_p95_ms"] <= goal["compute_p95_ms"]}
             summary[f"{name}{'+viewer' if viewer else ''}"] = med
     result = {
-        "benchmark": "collect", "source": what, "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
+        "benchmark": "collect", "retargeter": args.retargeter, "source": what, "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                                                             "platform": platform.platform()},
         "browser": "headless Chromium (software rendering), 1280x720, on the same cores" if CHROMIUM.exists() else None,
         "median_over_repeats": summary,
