@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from t2r_toolkit.collect import STAGES, CollectOptions, Collector
+from t2r_toolkit.collect.hands import RemoteRetargeter
 from t2r_toolkit.collect_view import CollectView
 from t2r_toolkit.plugins import get_plugins
 from t2r_toolkit.viewer import serve
@@ -183,7 +184,7 @@ def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: f
             shooter.start()
         # retargeting processes (several hands): their CPU before the run is their start-up; the whole of it is
         # added to this process's children times when the loop joins them at its end
-        remote = [h.retargeter._process.pid for h in collector.hands if hasattr(h.retargeter, "_process")]
+        remote = [h.retargeter.pid for h in collector.hands if isinstance(h.retargeter, RemoteRetargeter)]
         t0, cpu0, (busy0, _) = time.monotonic(), time.process_time(), busy_cores()
         children0, startup = _children_cpu_s(), sum(pid_cpu_s(pid) for pid in remote)
         browser0 = group_cpu_s(proc.pid) if proc is not None else 0.0
@@ -308,8 +309,8 @@ def main() -> None:
                             "compute_p95_met": med["compute_p95_ms"] <= goal["compute_p95_ms"]}
             summary[f"{name}{'+viewer' if viewer else ''}"] = med
     result = {
-        "benchmark": "collect", "retargeter": args.retargeter, "source": what, "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
-                                                            "platform": platform.platform()},
+        "benchmark": "collect", "retargeter": args.retargeter, "source": what,
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
         "browser": "headless Chromium (software rendering), 1280x720, on the same cores" if CHROMIUM.exists() else None,
         "median_over_repeats": summary,
         "runs": runs,

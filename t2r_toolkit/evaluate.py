@@ -101,14 +101,14 @@ def demo_reference(spec: HandSpec, raw: Demo, demo: Demo, valid: np.ndarray, *, 
     """The kinematic reference of the ``valid`` frames of ``demo`` (``raw`` resampled): ``hand`` retargets the hand
     motion alone; ``contact`` also gets the object (its pose each frame, its geometry from the task scene) and puts
     the fingertips the human holds on the object onto it (`RetargetOptions.contact_targets`)."""
-    from t2r_toolkit.reference import RetargetOptions
+    from t2r_toolkit.reference import OBJECT_AWARE
     from t2r_toolkit.retarget import retarget_keypoints
 
-    if reference not in ("hand", "contact"):
-        raise T2RError(f"reference {reference!r}: expected 'hand' or 'contact'")
+    if reference not in REFERENCES.values():
+        raise T2RError(f"reference {reference!r}: expected {' or '.join(map(repr, REFERENCES.values()))}")
     kw = {}
     if reference == "contact":
-        kw = {"options": RetargetOptions(tip_offset="surface", contact_targets=True), "obstacle": task_object(raw),
+        kw = {"options": OBJECT_AWARE, "obstacle": task_object(raw),
               "object_poses": demo["/object/pose"].data[valid].astype(float)}
     return retarget_keypoints(spec, demo["/human/keypoints"].data[valid], wrist=demo["/human/wrist"].data[valid],
                               t=demo["/human/keypoints"].t[valid], source=str(raw.path or "demo"), progress=progress,

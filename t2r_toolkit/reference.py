@@ -101,8 +101,9 @@ class RetargetOptions:
     holds within ``contact_open_m`` of the object's surface is drawn to the surface point nearest the human's own
     (unscaled) tip, ``contact_squeeze_m`` inside it. The plain targets scale the human's grasp about the wrist, so
     on a hand larger than the human's they open the grasp by the scale (the human's 6.5-8 cm between thumb and
-    index keypoints on a 6 cm cube become 8-10 cm at scale 1.25) and a position-controlled hand never presses. The fingers then do not avoid
-    the object (the palm still does). Needs ``tip_offset='surface'``."""
+    index keypoints on a 6 cm cube become 8-10 cm at scale 1.25) and a position-controlled hand never presses.
+    The fingers then do not avoid the object (the palm still does). Needs ``tip_offset='surface'``; the
+    object-aware reference is `OBJECT_AWARE`."""
     contact_close_m: float = 0.015
     """Human tip to object surface distance [m] at and below which the tip target is the contact target."""
     contact_open_m: float = 0.03
@@ -150,8 +151,9 @@ class RetargetOptions:
     """One mink task for all keypoints (same QP as one FrameTask each, several times faster)."""
 
     def __post_init__(self) -> None:
-        positive = ("pinch_close_m", "pinch_open_m", "contact_close_m", "contact_open_m", "collision_detection_m", "collision_gain", "jump_m",
-                    "wrist_jump_m", "step_tolerance", "limit_gain", "max_step", "tolerance_m", "converged")
+        positive = ("pinch_close_m", "pinch_open_m", "contact_close_m", "contact_open_m", "collision_detection_m",
+                    "collision_gain", "jump_m", "wrist_jump_m", "step_tolerance", "limit_gain", "max_step",
+                    "tolerance_m", "converged")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise OptionsError(f"retarget option {name} must be > 0, got {getattr(self, name)!r}")
@@ -168,7 +170,8 @@ class RetargetOptions:
         if self.pinch_open_m <= self.pinch_close_m:
             raise OptionsError(f"pinch_open_m ({self.pinch_open_m}) must exceed pinch_close_m ({self.pinch_close_m})")
         if self.contact_open_m <= self.contact_close_m:
-            raise OptionsError(f"contact_open_m ({self.contact_open_m}) must exceed contact_close_m ({self.contact_close_m})")
+            raise OptionsError(f"contact_open_m ({self.contact_open_m}) must exceed contact_close_m "
+                               f"({self.contact_close_m})")
         if self.contact_targets and self.tip_offset != "surface":
             raise OptionsError("contact_targets put the fingertips' surface on the object: set tip_offset='surface'")
         if self.collision_gain > 1 or self.limit_gain > 1:
@@ -187,6 +190,11 @@ class RetargetOptions:
             cutoff = spec.retarget.lowpass_cutoff_hz or 0.0
         return replace(self, scale=self.scale or spec.retarget.scale, lowpass_cutoff_hz=cutoff,
                        posture_cost=spec.retarget.posture_cost if self.posture_cost is None else self.posture_cost)
+
+
+OBJECT_AWARE = RetargetOptions(tip_offset="surface", contact_targets=True)
+"""The object-aware kinematic reference (``kinematic:contact`` in `t2r eval` and `t2r collect`, the teachers'
+default): fingertips the human holds on the object are put on it."""
 
 
 # -- small transforms (4x4 matrices, poses [x y z qw qx qy qz]) ------------------------------------
@@ -595,7 +603,7 @@ def object_spec(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> mujoco
 
 
 def copy_geoms(mj: mujoco.MjSpec, body: mujoco.MjsBody, model: mujoco.MjModel, data: mujoco.MjData, geoms,
-               T_world_frame: np.ndarray, **attributes) -> None:
+               T_world_frame: np.ndarray) -> None:
     """Add the compiled ``geoms`` (meshes included) to ``body`` of ``mj``, placed relative to ``T_world_frame`` (the
     new body's frame, at the kinematics of ``data``)."""
     T = invert(T_world_frame)
@@ -612,7 +620,7 @@ def copy_geoms(mj: mujoco.MjSpec, body: mujoco.MjsBody, model: mujoco.MjModel, d
             mj.add_mesh(name=name, uservert=verts.reshape(-1).tolist(), userface=faces.reshape(-1).tolist())
             kw["meshname"] = name
         body.add_geom(type=model.geom_type[g], size=model.geom_size[g].tolist(),
-                      pos=(T[:3, :3] @ data.geom_xpos[g] + T[:3, 3]).tolist(), quat=quat.tolist(), **kw, **attributes)
+                      pos=(T[:3, :3] @ data.geom_xpos[g] + T[:3, 3]).tolist(), quat=quat.tolist(), **kw)
 
 
 class ObjectSurface:
@@ -654,11 +662,11 @@ class ObjectSurface:
         if best is None:
             return None
         surface, dist, g = best
-        away = np.asarray(point, float) - surface
-        norm = float(np.linalg.norm(away))
-        if norm < 1e-9:  # on the surface: away from the geom's centre
-            away, norm = np.asarray(point, float) - d.geom_xpos[g], float(np.linalg.norm(point - d.geom_xpos[g]))
-        normal = away / max(norm, 1e-12)
+        point = np.asarray(point, float)
+        away = point - surface
+        if np.linalg.norm(away) < 1e-9:  # on the surface: away from the geom's centre
+            away = point - d.geom_xpos[g]
+        normal = away / max(float(np.linalg.norm(away)), 1e-12)
         return surface, dist, (normal if dist >= 0 else -normal)
 
 

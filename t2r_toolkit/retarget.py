@@ -357,9 +357,9 @@ def retarget_demo(demo, hand: HandSpec | str, options: RetargetOptions | None = 
 def contact_retargeter(hand: HandSpec | str, *, obstacle) -> KinematicRetargeter:
     """The object-aware kinematic reference (``kinematic:contact``): fingertips the human holds on the object are
     put on it (`RetargetOptions.contact_targets`); ``push`` needs the object pose with every frame."""
-    from t2r_toolkit.reference import RetargetOptions
+    from t2r_toolkit.reference import OBJECT_AWARE
 
-    return KinematicRetargeter(hand, RetargetOptions(tip_offset="surface", contact_targets=True), obstacle=obstacle)
+    return KinematicRetargeter(hand, OBJECT_AWARE, obstacle=obstacle)
 
 
 contact_retargeter.needs_object = True

@@ -105,6 +105,10 @@ class RemoteRetargeter:
         self.name = hand
         self.has_object = obstacle_xml is not None
 
+    @property
+    def pid(self) -> int:
+        return self._process.pid
+
     def wait_ready(self, timeout: float) -> None:
         if not self._conn.poll(timeout):
             self.close()

@@ -126,7 +126,8 @@ class Collector:
                         r.close()
                     raise
             else:
-                retargeters = [factory(spec) if obstacle is None else factory(spec, obstacle=obstacle) for spec in specs]
+                retargeters = [factory(spec) if obstacle is None else factory(spec, obstacle=obstacle)
+                               for spec in specs]
             self.hands = [HandSim(label, spec, r, self.scene["build"])
                           for label, spec, r in zip(_labels([s.name for s in specs]), specs, retargeters)]
             self.touch = self._touch()

@@ -10,7 +10,7 @@ and a contact pattern wrong in every region each cost about 1 per step.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 from pydantic import Field
 
@@ -138,13 +138,14 @@ class PPOConfig(StrictModel):
     save_interval: Annotated[int, Field(ge=1)] = 50
 
 
-REFERENCES = ("contact", "hand")
+Reference = Literal["contact", "hand"]
+REFERENCES = get_args(Reference)
 """`TeacherConfig.reference` values."""
 
 
 class TeacherConfig(StrictModel):
     preset: str = "paper"
-    reference: Literal["hand", "contact"] = "contact"
+    reference: Reference = "contact"
     """The kinematic reference the residual is added to: ``contact`` (object-aware: the fingertips the human holds
     on the object are put on it, `t2r eval --retargeter kinematic:contact`) or ``hand`` (the hand motion alone,
     ``kinematic``). Measured on synthetic pick (LEAP, 4 demonstrations, free replay): ``hand`` opens the human's

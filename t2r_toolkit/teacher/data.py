@@ -7,7 +7,8 @@ touch aligned to the hand's regions, and how to rebuild its scene.
 
 Every demonstration goes through the steps `t2r eval` uses (resample to ``rate_hz``, the frames where all streams
 are valid, `demo_reference` with the free wrist (object-aware by default), `human_touch` -> `align_to_hand`), so a
-teacher and the kinematic baseline (``t2r eval --retargeter kinematic:contact``) see the same reference. Tests and other producers may build `TeacherData` from arrays directly.
+teacher and the kinematic baseline (``t2r eval --retargeter kinematic:contact``) see the same reference. Tests and
+other producers may build `TeacherData` from arrays directly.
 """
 
 from __future__ import annotations
@@ -191,8 +192,9 @@ def _object_of(demo, task) -> str:
     return task.object_config(None if name is None else str(name))[0]
 
 
-def reference_from_demo(path: str | Path, spec: HandSpec, *, rate_hz: float = 30.0, raw=None, reference: str = "contact",
-                        progress: Callable[[int, int], None] | None = None) -> DemoReference:
+def reference_from_demo(path: str | Path, spec: HandSpec, *, rate_hz: float = 30.0, raw=None,
+                        reference: str = "contact", progress: Callable[[int, int], None] | None = None
+                        ) -> DemoReference:
     """The `DemoReference` of one demonstration file (``raw``: its `Demo`, when already read), built the way
     `t2r eval` builds its reference (``reference``: ``contact`` or ``hand``, see `TeacherConfig.reference`)."""
     from t2r_toolkit.demo import read_demo
