@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from t2r_toolkit.collect import STAGES, CollectOptions, Collector
-from t2r_toolkit.collect.hands import RemoteRetargeter
-from t2r_toolkit.collect_view import CollectView
+from t2r_toolkit.retarget.remote import RemoteRetargeter
+from t2r_toolkit.collect.view import CollectView
 from t2r_toolkit.plugins import get_plugins
 from t2r_toolkit.viewer import serve
 

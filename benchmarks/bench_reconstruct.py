@@ -21,11 +21,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from t2r_toolkit.demo import read_demo
-from t2r_toolkit.evaluate import scene_builder
+from t2r_toolkit.demo.format import read_demo
+from t2r_toolkit.eval.evaluate import scene_builder
 from t2r_toolkit.plugins import get_plugins
-from t2r_toolkit.reconstruct import Reconstructor
-from t2r_toolkit.retarget import retarget_keypoints
+from t2r_toolkit.sim.reconstruct import Reconstructor
+from t2r_toolkit.retarget.offline import retarget_keypoints
 from t2r_toolkit.synth import synthesize
 
 RATE_HZ = 30.0

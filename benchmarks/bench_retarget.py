@@ -34,8 +34,10 @@ import numpy as np
 
 from t2r_toolkit.hands.model import build_hand
 from t2r_toolkit.plugins import get_plugins
-from t2r_toolkit.reference import RetargetOptions, collision_groups, invert, pair_distances, penetration_depths
-from t2r_toolkit.retarget import KinematicRetargeter
+from t2r_toolkit.reference.options import RetargetOptions
+from t2r_toolkit.reference.collision import collision_groups, pair_distances, penetration_depths
+from t2r_toolkit.geometry import invert
+from t2r_toolkit.retarget.kinematic import KinematicRetargeter
 from t2r_toolkit.types import HandMotionFrame
 
 TIPS = [4, 8, 12, 16]
@@ -217,8 +219,8 @@ def reachable_sequences(leap: Leap, seed: int, n_seq: int = 3, poses: int = 8, p
 
 def human_sequence(seed: int, frames: int = 600, rate: float = 30.0) -> np.ndarray:
     """(T, 21, 3) operator-frame keypoints of the toolkit's human hand model moving smoothly through random poses."""
-    from t2r_toolkit.human.hand import build_human_hand
-    from t2r_toolkit.human.params import HumanHandParams
+    from t2r_toolkit.synth.human.hand import build_human_hand
+    from t2r_toolkit.synth.human.params import HumanHandParams
 
     model, hand = build_human_hand(HumanHandParams.from_seed(seed))
     data = mujoco.MjData(model)

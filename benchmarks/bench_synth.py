@@ -22,8 +22,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from t2r_toolkit.human import HumanHandParams, attach_human_hand
-from t2r_toolkit.sim import new_scene
+from t2r_toolkit.synth.human import HumanHandParams, attach_human_hand
+from t2r_toolkit.sim.scene import new_scene
 from t2r_toolkit.synth import get_script, synthesize
 from t2r_toolkit.synth.runner import SynthesisError
 from t2r_toolkit.tasks import get_task

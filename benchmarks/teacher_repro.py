@@ -48,7 +48,7 @@ def synth(out: Path, count: int, task: str = "pick", object: str = "cube") -> Pa
 
 
 def score(evaluations) -> dict:
-    from t2r_toolkit.evaluate import summary_rows
+    from t2r_toolkit.eval.evaluate import summary_rows
 
     rows = summary_rows(evaluations)
     pooled = rows[-1]
@@ -59,7 +59,7 @@ def score(evaluations) -> dict:
 
 
 def evaluate_all(files, spec, retargeter: str) -> dict:
-    from t2r_toolkit.evaluate import evaluate_demo
+    from t2r_toolkit.eval.evaluate import evaluate_demo
 
     return score([evaluate_demo(f, spec, retargeter=retargeter, mode="free") for f in files])
 

@@ -32,7 +32,7 @@ DISABLE_ENV = "T2R_DISABLE_PLUGINS"
 BUILTIN_PLUGINS: dict[str, str] = {
     "builtin.hands": "t2r_toolkit.hands.builtin",
     "builtin.sensors": "t2r_toolkit.sensors.builtin",
-    "builtin.retargeters": "t2r_toolkit.retarget",
+    "builtin.retargeters": "t2r_toolkit.retarget.builtin",
     "builtin.tasks": "t2r_toolkit.tasks.builtin",
 }
 

@@ -38,7 +38,7 @@ def test_wrist_makes_the_base_follow_and_npz_holds_everything(tmp_path):
 
 
 def test_demo_to_npz(tmp_path):
-    from t2r_toolkit.demo import DemoWriter
+    from t2r_toolkit.demo.format import DemoWriter
 
     path = tmp_path / "demo.mcap"
     with DemoWriter(path) as w:

@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 
 from t2r_toolkit.collect import CollectOptions, Collector
-from t2r_toolkit.demo import DemoWriter, read_demo
+from t2r_toolkit.demo.format import DemoWriter, read_demo
 from t2r_toolkit.plugins import get_plugins
-from t2r_toolkit.reconstruct import Reconstructor
 from t2r_toolkit.sensors.base import Driver
+from t2r_toolkit.sim.reconstruct import Reconstructor
 from t2r_toolkit.tasks.base import get_task
 from t2r_toolkit.types import HandMotionFrame, ObjectPoseFrame, TaxelFrame
 
@@ -35,8 +35,9 @@ TOUCH = {"P1": 1.3, "P2": 1.3, "T1": 2.2, "T2": 2.2, "T3": 2.2}
 
 def scripted_pick(path: Path, seconds: float = 4.0, rate: float = 60.0, pose_rate: float = 30.0, seed: int = 0) -> Path:
     """Write a pick demonstration: hand motion and glove at ``rate``, object poses at ``pose_rate`` [Hz]."""
-    from t2r_toolkit.human import GRASPS, build_human_hand
-    from t2r_toolkit.sim import new_scene, quat_from_matrix
+    from t2r_toolkit.geometry import quat_from_matrix
+    from t2r_toolkit.sim.scene import new_scene
+    from t2r_toolkit.synth.human import GRASPS, build_human_hand
 
     inst = get_task("pick").build(new_scene(), object="cube", seed=seed)
     layout = get_plugins()["tactile_layouts"].get("juqiao_right")
@@ -169,7 +170,7 @@ def test_a_source_that_stops_is_reported_stale_and_the_loop_goes_on(pick, tmp_pa
     lost = next(s for s in status["streams"] if s["name"] == "stall:lost/object")
     assert lost["stale"] and lost["stale_events"] == 1 and not lost["ended"]
     assert next(s for s in status["streams"] if s["name"] == "stall:silent")["stale"]
-    from t2r_toolkit.collect_view import status_markdown
+    from t2r_toolkit.collect.view import status_markdown
 
     panel = status_markdown(status)  # what the viewer's status panel shows
     assert "`stall:lost/object`" in panel and "**STALE**" in panel and "| compute |" in panel
@@ -276,13 +277,12 @@ def test_the_object_aware_retargeter_gets_the_tracked_pose_live(pick, tmp_path):
 def test_a_remote_retargeter_gives_the_local_targets_and_raises_its_errors(pick):
     """The retargeter in its own process (several hands' default) answers exactly as in this one; a bad frame's
     error and a failed start reach the caller as they were raised there."""
-    from t2r_toolkit.collect.hands import RemoteRetargeter
-    from t2r_toolkit.keypoint_checks import KeypointError
-    from t2r_toolkit.retarget import KinematicRetargeter
-
     from dataclasses import replace
 
     from t2r_toolkit.errors import T2RError
+    from t2r_toolkit.reference.guards import KeypointError
+    from t2r_toolkit.retarget.kinematic import KinematicRetargeter
+    from t2r_toolkit.retarget.remote import RemoteRetargeter
 
     demo = read_demo(pick)
     kp, wrist = demo["/human/keypoints"], demo["/human/wrist"]
@@ -309,7 +309,7 @@ def test_the_view_matches_hands_by_label_while_one_has_no_target_yet(pick, tmp_p
     """A tick publishes only the hands that have a target; the viewer must not draw one hand with another's poses
     (LEAP and Allegro have different bodies: that raised IndexError, or drew silently wrong)."""
     from t2r_toolkit.collect.loop import HandView, LiveState
-    from t2r_toolkit.collect_view import CollectView
+    from t2r_toolkit.collect.view import CollectView
     from t2r_toolkit.viewer import serve
 
     opt = CollectOptions(hands=("leap", "allegro_right"), sources=(f"replay:{pick}",), out=tmp_path, duration=1.0,

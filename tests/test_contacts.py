@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from t2r_toolkit.contacts import (
+from t2r_toolkit.eval.metrics import (
     ContactCounts,
     aggregate,
     contact_counts,

@@ -17,8 +17,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from t2r_toolkit.demo import Demo, DemoError, DemoWriter, Stream, best_clock, read_demo, slerp
+from t2r_toolkit.demo.format import Demo, DemoError, DemoWriter, Stream, best_clock, read_demo
 from t2r_toolkit.errors import T2RError
+from t2r_toolkit.geometry import slerp
 from t2r_toolkit.types import ChannelsFrame, HandMotionFrame, JointsFrame, ObjectPoseFrame, TaxelFrame
 
 REPO = Path(__file__).resolve().parents[1]
@@ -181,7 +182,7 @@ def test_not_mcap_is_an_error_naming_the_file(tmp_path):
 # -- crashes and truncation -------------------------------------------------------------------------
 CHILD = textwrap.dedent("""
     import sys, numpy as np
-    from t2r_toolkit.demo import DemoWriter
+    from t2r_toolkit.demo.format import DemoWriter
     w = DemoWriter(sys.argv[1], metadata={"task": "crash"}, chunk_seconds=1e9, chunk_bytes=1 << 30)
     i = 0
     while True:

@@ -6,14 +6,14 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import run_t2r
-from t2r_toolkit.contacts import evaluate_contacts
-from t2r_toolkit.demo import DemoWriter, read_demo
-from t2r_toolkit.evaluate import evaluate_demo, summary_rows, zero_order_hold
+
+from t2r_toolkit.demo.format import DemoWriter, read_demo
+from t2r_toolkit.eval.evaluate import evaluate_demo, summary_rows, zero_order_hold
+from t2r_toolkit.eval.metrics import evaluate_contacts
 from t2r_toolkit.plugins import get_plugins
 from t2r_toolkit.sensors.robot_tactile import align_to_hand
-from t2r_toolkit.touch import human_touch
+from t2r_toolkit.sensors.touch import human_touch
 from t2r_toolkit.types import ChannelsFrame
 
 
@@ -55,7 +55,7 @@ def test_the_object_aware_reference_presses_where_the_plain_one_opens_the_pinch(
     fingertips the human holds on the cube put on it (`kinematic:contact`), the free replay lifts it."""
     import mujoco
 
-    from t2r_toolkit.evaluate import task_object
+    from t2r_toolkit.eval.evaluate import task_object
 
     obj = task_object(read_demo(pick_demo)).compile()
     assert obj.ngeom == 1 and obj.geom_type[0] == mujoco.mjtGeom.mjGEOM_BOX

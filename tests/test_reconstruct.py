@@ -11,7 +11,7 @@ import pytest
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.hands.model import build_hand
 from t2r_toolkit.plugins import get_plugins
-from t2r_toolkit.reconstruct import Reconstructor
+from t2r_toolkit.sim.reconstruct import Reconstructor
 
 # A LEAP pinch found by search: index and thumb pads 30 mm apart, facing each other.
 PINCH = np.array([-0.011, 1.176, 0.528, 0.045, 0, 0, 0, 0, 0, 0, 0, 0, 1.112, 0.721, 0.201, 0.61])

@@ -10,24 +10,18 @@ import numpy as np
 import pytest
 
 from t2r_toolkit.errors import T2RError
+from t2r_toolkit.geometry import base_joints_from_pose, invert, matrix_to_pose, pose_to_matrix
 from t2r_toolkit.hands.model import build_hand
-from t2r_toolkit.keypoint_checks import KeypointError, chirality
 from t2r_toolkit.plugins import get_plugins
-from t2r_toolkit.reference import (
-    ObjectSurface,
-    ContactAvoidanceLimit,
-    KinematicReference,
-    OptionsError,
-    RetargetOptions,
-    base_joints_from_pose,
-    collision_groups,
-    invert,
-    matrix_to_pose,
-    pair_distances,
-    penetration_depths,
-    pose_to_matrix,
-)
-from t2r_toolkit.retarget import KinematicRetargeter, Retargeter, RobotTarget, retarget_demo, retarget_keypoints
+from t2r_toolkit.reference.collision import collision_groups, pair_distances, penetration_depths
+from t2r_toolkit.reference.guards import KeypointError, chirality
+from t2r_toolkit.reference.ik import KinematicReference
+from t2r_toolkit.reference.limits import ContactAvoidanceLimit
+from t2r_toolkit.reference.options import OptionsError, RetargetOptions
+from t2r_toolkit.reference.surface import ObjectSurface
+from t2r_toolkit.retarget.contract import Retargeter, RobotTarget
+from t2r_toolkit.retarget.kinematic import KinematicRetargeter
+from t2r_toolkit.retarget.offline import retarget_demo, retarget_keypoints
 from t2r_toolkit.types import HandMotionFrame
 
 HANDS = get_plugins().hands.names()
@@ -536,7 +530,7 @@ def test_registered_and_streaming():
 
 
 def test_retarget_demo_reads_the_hand_streams(tmp_path):
-    from t2r_toolkit.demo import DemoWriter
+    from t2r_toolkit.demo.format import DemoWriter
 
     path = tmp_path / "demo.mcap"
     with DemoWriter(path) as out:

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from t2r_toolkit.collect import CollectOptions, Collector
-from t2r_toolkit.collect_view import CollectView, look_at
+from t2r_toolkit.collect.view import CollectView, look_at
 from t2r_toolkit.viewer import EXTRA, IDLE, serve
 
 CHROMIUM = Path("/usr/bin/chromium")

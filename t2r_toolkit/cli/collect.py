@@ -57,7 +57,7 @@ def collect(
     server = None
     factory = None
     if not no_viewer:
-        from t2r_toolkit.collect_view import CollectView
+        from t2r_toolkit.collect.view import CollectView
         from t2r_toolkit.viewer import serve
 
         # a browser's speculative connections that close before their request are harmless: no tracebacks

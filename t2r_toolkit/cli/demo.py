@@ -11,8 +11,8 @@ import numpy as np
 import typer
 
 from t2r_toolkit.cli.output import emit_json, table
-from t2r_toolkit.demo import Demo, read_demo
-from t2r_toolkit.touch import human_touch
+from t2r_toolkit.demo.format import Demo, read_demo
+from t2r_toolkit.sensors.touch import human_touch
 
 log = logging.getLogger(__name__)
 

@@ -34,7 +34,7 @@ def eval_command(
     """Retarget, reconstruct the robot's contacts and score them: preference alignment (vs the human's touch),
     tactile fidelity (vs a real robot's, when recorded), completion and object error (free mode)."""
     from t2r_toolkit.errors import T2RError
-    from t2r_toolkit.evaluate import evaluate_demo, summary_rows
+    from t2r_toolkit.eval.evaluate import evaluate_demo, summary_rows
     from t2r_toolkit.plugins import get_plugins
 
     if mode not in ("tracked", "free"):
@@ -54,7 +54,7 @@ def eval_command(
         (out / "metrics.json").write_text(json.dumps({"hand": spec.name, "mode": mode, "retargeter": retargeter,
                                                       "rows": rows}, indent=2))
         if plot:
-            from t2r_toolkit.plots import contact_timeline_png
+            from t2r_toolkit.eval.plots import contact_timeline_png
 
             for r in results:
                 contact_timeline_png(out / f"{r.name}_contacts.png", r.t, r.regions, human=r.human, robot=r.robot,

@@ -20,7 +20,7 @@ from typing import Annotated, Any
 
 import typer
 
-from t2r_toolkit.demo import DemoError, DemoWriter
+from t2r_toolkit.demo.format import DemoError, DemoWriter
 from t2r_toolkit.sensors.base import DeviceGone, Driver, SensorError, open_driver, parse_uri, split_query
 
 log = logging.getLogger(__name__)

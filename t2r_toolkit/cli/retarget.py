@@ -69,8 +69,8 @@ def retarget(
 ) -> None:
     """Retarget human hand motion to a robot hand (mink IK with collision avoidance); bad input is held or rejected."""
     from t2r_toolkit.cli.hands import get_hand_spec
-    from t2r_toolkit.reference import RetargetOptions
-    from t2r_toolkit.retarget import retarget_demo, retarget_keypoints
+    from t2r_toolkit.reference.options import RetargetOptions
+    from t2r_toolkit.retarget.offline import retarget_demo, retarget_keypoints
 
     if (demo is None) == (keypoints is None):
         raise T2RError("give either a demo (DEMO.mcap) or --keypoints KP.npy")

@@ -14,7 +14,7 @@ Threads, so that nothing slow stalls the tick:
 - one per hand: its retargeter (`RetargetWorker`); the tick waits at most half a period for a frame's target, so
   an IK cold start (40-80 ms) is used a few ticks later instead of stalling them;
 - the recorder: writes the queue into the episode's MCAP (`DemoWriter`), so a slow disk delays only the file;
-- the viewer (`t2r_toolkit.collect_view`), at its own rate from the newest snapshot: a slow browser gets fewer
+- the viewer (`t2r_toolkit.collect.view`), at its own rate from the newest snapshot: a slow browser gets fewer
   frames, the tick never waits for it.
 
 Per tick the episode file gets ``/collect/tick`` ``[index, t, dt]`` (t, dt [s]), ``/collect/object_pose`` (7,) (the
@@ -25,7 +25,7 @@ offline `Reconstructor` fed the recorded targets, poses and dt reproduces the re
 
 Modules: `options` (`CollectOptions`, constants), `sources` (`Source`, `LiveTouch`), `hands` (`RetargetWorker`,
 `HandSim`), `recorder` (`Recorder`), `episodes` (`EpisodeSummary`), `loop` (`Collector`, `LiveState`); the viewer
-is `t2r_toolkit.collect_view`.
+is `t2r_toolkit.collect.view`.
 """
 
 from t2r_toolkit.collect.episodes import EpisodeSummary

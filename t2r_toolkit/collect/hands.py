@@ -4,7 +4,6 @@ process (`RemoteRetargeter`), and its simulation (`HandSim`)."""
 from __future__ import annotations
 
 import logging
-import multiprocessing
 import threading
 import time
 from collections.abc import Callable
@@ -14,7 +13,8 @@ import numpy as np
 
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.hands.spec import HUMAN_REGIONS, HandSpec
-from t2r_toolkit.reconstruct import ContactState, Reconstructor
+from t2r_toolkit.retarget.remote import RemoteRetargeter
+from t2r_toolkit.sim.reconstruct import ContactState, Reconstructor
 from t2r_toolkit.types import HandMotionFrame
 
 log = logging.getLogger(__name__)
@@ -84,104 +84,6 @@ class RetargetWorker:
                 self._cond.notify_all()
 
 
-class RemoteRetargeter:
-    """A registered retargeter in a process of its own (spawned): ``push`` sends the frame and waits for its target
-    without holding the GIL, so several hands' IK (mostly Python around small QPs) and the tick's simulation do not
-    take turns on one interpreter lock. Errors in the process (a bad frame, a failed start) are raised by ``push``
-    and `wait_ready` as they were raised there.
-
-        remote = RemoteRetargeter("kinematic", "leap"); remote.wait_ready(30.0)
-        target = remote.push(frame)           # on a `RetargetWorker` thread
-        remote.close()
-    """
-
-    def __init__(self, retargeter: str, hand: str, *, obstacle_xml: str | None = None):
-        ctx = multiprocessing.get_context("spawn")
-        self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(target=_serve_retargeter, args=(child, retargeter, hand, obstacle_xml),
-                                    name=f"t2r retarget {hand}", daemon=True)
-        self._process.start()
-        child.close()
-        self.name = hand
-        self.has_object = obstacle_xml is not None
-
-    @property
-    def pid(self) -> int:
-        return self._process.pid
-
-    def wait_ready(self, timeout: float) -> None:
-        if not self._conn.poll(timeout):
-            self.close()
-            raise T2RError(f"the retargeting process for {self.name!r} did not start within {timeout:.0f} s")
-        ok, value = self._conn.recv()
-        if not ok:
-            self.close()
-            raise value
-
-    def push(self, frame: HandMotionFrame, *args):
-        self._conn.send((frame, args))
-        try:
-            ok, value = self._conn.recv()
-        except EOFError:
-            raise T2RError(f"the retargeting process for {self.name!r} ended "
-                           f"(exit code {self._process.exitcode})") from None
-        if not ok:
-            raise value
-        return value
-
-    def close(self) -> None:
-        try:
-            self._conn.send(None)
-        except (OSError, ValueError):
-            pass
-        self._process.join(2.0)
-        if self._process.is_alive():
-            self._process.terminate()
-            self._process.join(1.0)
-        self._conn.close()
-
-
-def _serve_retargeter(conn, name: str, hand: str, obstacle_xml: str | None) -> None:
-    """The body of a `RemoteRetargeter` process: build the retargeter, then answer frames until told to stop."""
-    try:
-        import mujoco
-
-        from t2r_toolkit.plugins import get_plugins
-
-        plugins = get_plugins()
-        spec = plugins.hands.get(hand)
-        factory = plugins["retargeters"].get(name)
-        retargeter = factory(spec) if obstacle_xml is None else factory(
-            spec, obstacle=mujoco.MjSpec.from_string(obstacle_xml))
-    except Exception as exc:  # noqa: BLE001 - handed to the parent
-        conn.send((False, _picklable(exc)))
-        return
-    conn.send((True, "ready"))
-    while True:
-        try:
-            job = conn.recv()
-        except EOFError:
-            return
-        if job is None:
-            return
-        frame, args = job
-        try:
-            result = (True, retargeter.push(frame, *args))
-        except Exception as exc:  # noqa: BLE001 - handed to the parent, which decides
-            result = (False, _picklable(exc))
-        conn.send(result)
-
-
-def _picklable(exc: Exception) -> Exception:
-    import pickle
-
-    try:
-        pickle.loads(pickle.dumps(exc))
-        return exc
-    except Exception:  # noqa: BLE001
-        return T2RError(f"{type(exc).__name__}: {exc}")
-
-
 class HandSim:
     """One target hand: its retargeter (on a `RetargetWorker`) and its own simulation of the task scene (tracked
     object)."""
@@ -211,7 +113,7 @@ class HandSim:
 
     def take(self, deadline: float) -> None:
         """Adopt the worker's newest target, if one is ready by ``deadline``."""
-        from t2r_toolkit.keypoint_checks import KeypointError
+        from t2r_toolkit.reference.guards import KeypointError
 
         result = self.worker.take(deadline)
         if result is None:

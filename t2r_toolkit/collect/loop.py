@@ -18,12 +18,13 @@ from typing import Any
 import numpy as np
 
 from t2r_toolkit.collect.episodes import Episode, EpisodeSummary
-from t2r_toolkit.collect.hands import HandSim, RemoteRetargeter
+from t2r_toolkit.collect.hands import HandSim
 from t2r_toolkit.collect.options import PERIOD_FRAMES, STAGES, UNKNOWN_PERIOD_STALE_S, CollectOptions
 from t2r_toolkit.collect.recorder import Recorder
 from t2r_toolkit.collect.sources import LiveTouch, Source, pose_at
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.hands.spec import HUMAN_REGIONS
+from t2r_toolkit.retarget.remote import RemoteRetargeter
 from t2r_toolkit.sensors.base import Driver, open_driver, parse_uri, split_query
 from t2r_toolkit.types import Frame, HandMotionFrame
 
@@ -206,7 +207,7 @@ class Collector:
 
     def _object_model(self):
         """The task object alone (an MjSpec), for an object-aware retargeter."""
-        from t2r_toolkit.evaluate import scene_object
+        from t2r_toolkit.eval.evaluate import scene_object
 
         return scene_object(self.scene["build"])
 
@@ -216,7 +217,7 @@ class Collector:
     def _touch(self) -> LiveTouch:
         from t2r_toolkit.plugins import get_plugins
         from t2r_toolkit.sensors.layout import load_layout
-        from t2r_toolkit.touch import demo_thresholds
+        from t2r_toolkit.sensors.touch import demo_thresholds
 
         name = str(self.options.layout or self._meta("layout") or f"juqiao_{self.side}")
         if name.endswith(".toml") and Path(name).is_file():
@@ -532,7 +533,7 @@ class Collector:
 
     def _end_episode(self, reason: str, *, keep: bool | None) -> None:
         """Finalise the open episode's file; ``keep`` None leaves keep-or-discard to a later request."""
-        from t2r_toolkit.contacts import evaluate_contacts
+        from t2r_toolkit.eval.metrics import evaluate_contacts
 
         ep, self._episode = self._episode, None
         if ep is None:

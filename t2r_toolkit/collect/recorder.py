@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from t2r_toolkit.demo import DemoWriter
+from t2r_toolkit.demo.format import DemoWriter
 from t2r_toolkit.types import Frame
 
 log = logging.getLogger(__name__)
@@ -72,7 +72,7 @@ class Recorder:
             writer.close()
 
     def _run(self) -> None:
-        from t2r_toolkit.demo import DemoError
+        from t2r_toolkit.demo.format import DemoError
 
         while True:
             try:

@@ -125,7 +125,7 @@ class Source:
 
 def pose_at(samples: Sequence[tuple[float, np.ndarray]], t: float) -> np.ndarray:
     """The pose at ``t``: interpolated between the samples around it (slerp), held after the newest."""
-    from t2r_toolkit.demo import slerp
+    from t2r_toolkit.geometry import slerp
 
     if t >= samples[-1][0] or len(samples) == 1:
         return samples[-1][1].copy()

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from t2r_toolkit.demo import FRAME_FIELDS, Demo, DemoError, Stream, read_demo
+from t2r_toolkit.demo.format import FRAME_FIELDS, Demo, DemoError, Stream, read_demo
 from t2r_toolkit.sensors.base import Driver, SensorError
 from t2r_toolkit.sensors.pose import _truthy
 from t2r_toolkit.types import Frame

@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from t2r_toolkit.errors import T2RError
-from t2r_toolkit.human import FINGERS, GraspStyle, HumanHandParams, build_human_hand
+from t2r_toolkit.synth.human import FINGERS, GraspStyle, HumanHandParams, build_human_hand
 
 PAD_AT = 0.62
 """Where a fingertip's pad is, as a fraction of the distal phalanx from its joint (its palmar surface there)."""

@@ -28,10 +28,11 @@ import mujoco
 import numpy as np
 
 from t2r_toolkit.errors import T2RError, UnknownNameError
-from t2r_toolkit.human import HumanHandParams, attach_human_hand
-from t2r_toolkit.sim import new_scene, quat_from_matrix
+from t2r_toolkit.geometry import quat_from_matrix
+from t2r_toolkit.sim.scene import new_scene
 from t2r_toolkit.synth.assist import Assist, AssistLog
 from t2r_toolkit.synth.config import SynthConfig
+from t2r_toolkit.synth.human import HumanHandParams, attach_human_hand
 from t2r_toolkit.synth.motion import unwrap_angles
 from t2r_toolkit.synth.scripts import Demonstrator, get_script
 from t2r_toolkit.synth.streams import DeviceClock, GloveSim, ManusSim, TrackerSim
@@ -286,7 +287,7 @@ def metadata(task, object_name, style, speed, factor, seed, side, person, attemp
 
 def write_demo(path: str | Path, trial: Attempt, meta: dict[str, Any], host_epoch: float) -> None:
     """The attempt's frames (in host-time order) and the assistance stream, as a demonstration MCAP file."""
-    from t2r_toolkit.demo import DemoWriter
+    from t2r_toolkit.demo.format import DemoWriter
 
     sources = {"HandMotionFrame": "synthetic:manus", "TaxelFrame": "synthetic:juqiao",
                "ObjectPoseFrame": "synthetic:foundationpose"}

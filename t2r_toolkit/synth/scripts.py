@@ -27,9 +27,9 @@ import mujoco
 import numpy as np
 
 from t2r_toolkit.errors import UnknownNameError
-from t2r_toolkit.human import FINGERS, GRASPS, GloveReader, GraspCloser, HumanHand, HumanHandParams
 from t2r_toolkit.synth.assist import AssistGoal
 from t2r_toolkit.synth.grasping import GraspPlan
+from t2r_toolkit.synth.human import FINGERS, GRASPS, GloveReader, GraspCloser, HumanHand, HumanHandParams
 from t2r_toolkit.synth.motion import interpolate, min_jerk, rotation
 from t2r_toolkit.tasks import TaskInstance
 

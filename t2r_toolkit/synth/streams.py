@@ -19,8 +19,8 @@ import math
 import mujoco
 import numpy as np
 
-from t2r_toolkit.human import GloveNoise, GloveReader, HumanHand
 from t2r_toolkit.synth.config import ClockConfig, GloveNoiseConfig, HandMotionNoise, ObjectPoseNoise
+from t2r_toolkit.synth.human import GloveNoise, GloveReader, HumanHand
 from t2r_toolkit.synth.motion import matrix_to_pose
 from t2r_toolkit.types import HandMotionFrame, ObjectPoseFrame, TaxelFrame
 

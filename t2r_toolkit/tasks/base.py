@@ -27,6 +27,7 @@ from pydantic import AfterValidator, Field, ValidationError
 
 from t2r_toolkit.config import StrictModel
 from t2r_toolkit.errors import ConfigError, T2RError, UnknownNameError
+from t2r_toolkit.geometry import quat_mul, yaw_quat
 from t2r_toolkit.tasks.objects import ObjectConfig, Piece, object_mesh
 
 if TYPE_CHECKING:
@@ -320,17 +321,6 @@ def safety_limits(cfg: TaskConfig) -> SafetyLimits:
     return SafetyLimits(fall_z=cfg.table.top_z - lim.fall_below, max_penetration=lim.max_penetration,
                         max_contact_force=lim.max_contact_force, joint_limit_tolerance=lim.joint_limit_tolerance,
                         slide_limit_tolerance=lim.slide_limit_tolerance)
-
-
-def yaw_quat(yaw: float) -> np.ndarray:
-    """wxyz rotation by ``yaw`` [rad] about world z."""
-    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-
-
-def quat_mul(a, b) -> np.ndarray:
-    out = np.zeros(4)
-    mujoco.mju_mulQuat(out, np.asarray(a, float), np.asarray(b, float))
-    return out
 
 
 def get_task(name: str) -> Task:

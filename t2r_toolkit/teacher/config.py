@@ -16,7 +16,7 @@ from pydantic import Field
 
 from t2r_toolkit.config import StrictModel
 from t2r_toolkit.errors import UnknownNameError
-from t2r_toolkit.reconstruct import CONTACT_THRESHOLD_N
+from t2r_toolkit.sim.reconstruct import CONTACT_THRESHOLD_N
 
 Positive = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]

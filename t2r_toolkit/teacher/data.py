@@ -197,10 +197,10 @@ def reference_from_demo(path: str | Path, spec: HandSpec, *, rate_hz: float = 30
                         ) -> DemoReference:
     """The `DemoReference` of one demonstration file (``raw``: its `Demo`, when already read), built the way
     `t2r eval` builds its reference (``reference``: ``contact`` or ``hand``, see `TeacherConfig.reference`)."""
-    from t2r_toolkit.demo import read_demo
-    from t2r_toolkit.evaluate import demo_reference
+    from t2r_toolkit.demo.format import read_demo
+    from t2r_toolkit.eval.evaluate import demo_reference
     from t2r_toolkit.sensors.robot_tactile import align_to_hand
-    from t2r_toolkit.touch import human_touch
+    from t2r_toolkit.sensors.touch import human_touch
 
     path = Path(path)
     raw = read_demo(path) if raw is None else raw
@@ -237,7 +237,7 @@ def teacher_data_from_demos(demos: str | Path | Sequence[str | Path], spec: Hand
                             object: str | None = None, rate_hz: float = 30.0, reference: str = "contact",
                             progress: Callable[[str, int, int], None] | None = None) -> TeacherData:
     """`TeacherData` from demonstration files: all of one task and one object (``object=None``: the demos')."""
-    from t2r_toolkit.demo import read_demo
+    from t2r_toolkit.demo.format import read_demo
     from t2r_toolkit.tasks import get_task
 
     files = demo_files(demos)

@@ -34,14 +34,15 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from t2r_toolkit.errors import T2RError
+from t2r_toolkit.geometry import quat_error_rotvec
 from t2r_toolkit.hands.model import BASE_JOINTS, HandModel
 from t2r_toolkit.hands.spec import HandSpec
-from t2r_toolkit.reconstruct import ROBOT_PREFIX
-from t2r_toolkit.sim import attach_hand, new_scene
+from t2r_toolkit.sim.reconstruct import ROBOT_PREFIX
+from t2r_toolkit.sim.scene import attach_hand, new_scene
 from t2r_toolkit.teacher.config import TeacherConfig
 from t2r_toolkit.teacher.curriculum import GuidedToFree
 from t2r_toolkit.teacher.data import TeacherData, TeacherDataError
-from t2r_toolkit.teacher.rewards import TERMS, quat_error_rotvec, residual_limits, reward_terms
+from t2r_toolkit.teacher.rewards import TERMS, residual_limits, reward_terms
 
 log = logging.getLogger(__name__)
 

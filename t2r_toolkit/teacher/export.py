@@ -71,7 +71,7 @@ def teacher_reference(run: str | Path, raw, spec, *, t: np.ndarray, rate_hz: flo
     in free dynamics, as a `RetargetResult` on the frames ``t`` that `evaluate_demo` scores."""
     from dataclasses import replace
 
-    from t2r_toolkit.retarget import RetargetResult
+    from t2r_toolkit.retarget.offline import RetargetResult
     from t2r_toolkit.tasks import get_task
     from t2r_toolkit.teacher.data import file_sha256, reference_from_demo
 

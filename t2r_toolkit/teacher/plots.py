@@ -1,4 +1,4 @@
-"""Reward curves as a PNG (Pillow, like `t2r_toolkit.plots`): one panel per series, iterations on x.
+"""Reward curves as a PNG (Pillow, like `t2r_toolkit.eval.plots`): one panel per series, iterations on x.
 
 Each panel's y range is the 1st-99th percentile of its values (outliers are drawn at the edge), so one exploding
 step does not flatten every other curve."""

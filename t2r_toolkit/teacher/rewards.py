@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from t2r_toolkit.geometry import quat_angle
 from t2r_toolkit.hands.model import BASE_JOINTS
 from t2r_toolkit.hands.spec import HandSpec
 from t2r_toolkit.teacher.config import RewardConfig
@@ -32,25 +33,6 @@ def residual_limits(spec: HandSpec) -> np.ndarray:
     base = [lim.base_position] * 3 + [lim.base_rotation] * 3
     assert len(base) == len(BASE_JOINTS)
     return np.asarray(fingers + base, float)
-
-
-def quat_angle(q: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Relative rotation angle [rad] in [0, π] between unit quaternions (..., 4) wxyz (sign-invariant)."""
-    dot = np.abs(np.sum(q * r, axis=-1)) / (np.linalg.norm(q, axis=-1) * np.linalg.norm(r, axis=-1))
-    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
-
-
-def quat_error_rotvec(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """The rotation from ``ref`` to ``q`` (..., 4) as a rotation vector (..., 3) [rad], in ``ref``'s frame."""
-    w0, v0 = ref[..., :1], -ref[..., 1:]  # conj(ref)
-    w1, v1 = q[..., :1], q[..., 1:]
-    w = w0 * w1 - np.sum(v0 * v1, axis=-1, keepdims=True)
-    v = w0 * v1 + w1 * v0 + np.cross(v0, v1)
-    v = np.where(w < 0, -v, v)  # the short way round
-    w = np.abs(w)
-    s = np.linalg.norm(v, axis=-1, keepdims=True)
-    angle = 2.0 * np.arctan2(s, w)
-    return np.where(s > 1e-12, v / np.maximum(s, 1e-12) * angle, 2.0 * v)
 
 
 def object_reward(pos: np.ndarray, quat: np.ndarray, ref_pos: np.ndarray, ref_quat: np.ndarray,

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from t2r_toolkit.demo import DemoWriter
+from t2r_toolkit.demo.format import DemoWriter
 from t2r_toolkit.sensors.base import SensorError, open_driver
 from t2r_toolkit.sensors.replay import ReplayDriver
 from t2r_toolkit.types import HandMotionFrame, ObjectPoseFrame, TaxelFrame

@@ -10,15 +10,15 @@ import time
 import numpy as np
 import pytest
 
-from t2r_toolkit.demo import read_demo
+from t2r_toolkit.demo.format import read_demo
 from t2r_toolkit.errors import ConfigError, T2RError, UnknownNameError
-from t2r_toolkit.human import operator_frame_from_keypoints
 from t2r_toolkit.sensors.base import open_driver
-from t2r_toolkit.sim import new_scene
+from t2r_toolkit.sensors.touch import human_touch
+from t2r_toolkit.sim.scene import new_scene
 from t2r_toolkit.synth import SynthConfig, SynthesisError, load_synth_config, synthesize
+from t2r_toolkit.synth.human import operator_frame_from_keypoints
 from t2r_toolkit.synth.runner import ASSIST_TOPIC
 from t2r_toolkit.tasks import get_task
-from t2r_toolkit.touch import human_touch
 from t2r_toolkit.types import HandMotionFrame, ObjectPoseFrame, TaxelFrame
 from tests.conftest import run_t2r
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from t2r_toolkit.errors import T2RError
-from t2r_toolkit.sim import new_scene
+from t2r_toolkit.sim.scene import new_scene
 from t2r_toolkit.tasks import get_task
 
 PROBE_R = 0.01  # [m]

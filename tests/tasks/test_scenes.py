@@ -13,7 +13,7 @@ from conftest import REPO, make_plugin_dist, run_t2r
 from t2r_toolkit.errors import ConfigError, UnknownNameError
 from t2r_toolkit.hands.model import HandModel
 from t2r_toolkit.plugins import get_plugins
-from t2r_toolkit.sim import attach_hand, new_scene
+from t2r_toolkit.sim.scene import attach_hand, new_scene
 from t2r_toolkit.tasks import TASK_PREFIX, get_task
 
 TASKS = get_plugins()["tasks"].names()

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from t2r_toolkit.plugins import get_plugins
-from t2r_toolkit.sim import new_scene
+from t2r_toolkit.sim.scene import new_scene
 from t2r_toolkit.tasks import get_task
 from t2r_toolkit.teacher.data import DemoReference, TeacherData
 
@@ -52,9 +52,9 @@ def write_human_demo(path: Path, *, seconds: float = 1.5, rate: float = 30.0, ob
                      side: str = "right", seed: int = 0) -> Path:
     """A short pick demonstration file: a simulated human hand closing above the cube, the glove touching with the
     thumb and index from half-way, the object lifting at the end (a small version of tests/test_collect.py's)."""
-    from t2r_toolkit.demo import DemoWriter
-    from t2r_toolkit.human import GRASPS, build_human_hand
-    from t2r_toolkit.sim import quat_from_matrix
+    from t2r_toolkit.demo.format import DemoWriter
+    from t2r_toolkit.geometry import quat_from_matrix
+    from t2r_toolkit.synth.human import GRASPS, build_human_hand
     from t2r_toolkit.types import HandMotionFrame, ObjectPoseFrame, TaxelFrame
 
     inst = get_task("pick").build(new_scene(), object=object, seed=seed)

@@ -52,7 +52,7 @@ def test_teach_refuses_an_existing_run_and_changed_settings_in_one_line(run, dem
 
 
 def test_eval_runs_the_teacher_in_free_dynamics(run, demos):
-    from t2r_toolkit.evaluate import evaluate_demo
+    from t2r_toolkit.eval.evaluate import evaluate_demo
 
     path = demos / "pick_cube_0.mcap"
     ev = evaluate_demo(path, leap(), retargeter=f"teacher:{run}", mode="free")

@@ -10,7 +10,7 @@ import pytest
 import torch
 from teacher_helpers import FAR, data, leap, push_reference, reference, rest_pose
 
-from t2r_toolkit.reconstruct import Reconstructor
+from t2r_toolkit.sim.reconstruct import Reconstructor
 from t2r_toolkit.tasks import get_task
 from t2r_toolkit.teacher.config import CRITIC_GROUPS, CurriculumConfig, preset
 from t2r_toolkit.teacher.curriculum import GuidedToFree
@@ -198,7 +198,7 @@ def test_a_drawer_is_held_on_its_reference_opening_along_its_slide():
     puts the body where the reference says (projected on the axis), as `Reconstructor._hold` does."""
     import mujoco
 
-    from t2r_toolkit.sim import new_scene
+    from t2r_toolkit.sim.scene import new_scene
 
     scene = new_scene()
     inst = get_task("drawer").build(scene, seed=0, randomize=False)

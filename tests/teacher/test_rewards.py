@@ -6,13 +6,12 @@ import numpy as np
 import pytest
 from teacher_helpers import leap
 
+from t2r_toolkit.geometry import quat_angle, quat_error_rotvec
 from t2r_toolkit.teacher.config import RewardConfig
 from t2r_toolkit.teacher.rewards import (
     action_penalty,
     contact_distance,
     object_reward,
-    quat_angle,
-    quat_error_rotvec,
     residual_limits,
     reward_terms,
     tactile_reward,

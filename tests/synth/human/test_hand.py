@@ -10,7 +10,8 @@ import pytest
 
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.hands.model import BASE_JOINTS
-from t2r_toolkit.human import (
+from t2r_toolkit.sim.scene import new_scene
+from t2r_toolkit.synth.human import (
     JOINT_NAMES,
     HumanHandParams,
     attach_human_hand,
@@ -19,7 +20,6 @@ from t2r_toolkit.human import (
     keypoints_operator,
     operator_frame_from_keypoints,
 )
-from t2r_toolkit.sim import new_scene
 
 FINGER_KP = {"index": (5, 6, 7, 8), "middle": (9, 10, 11, 12), "ring": (13, 14, 15, 16), "little": (17, 18, 19, 20)}
 THUMB_KP = (1, 2, 3, 4)

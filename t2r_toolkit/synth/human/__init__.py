@@ -6,9 +6,9 @@
 - `grasps`: named postures and grasp styles for scripted demonstrations (`GRASPS`, `GraspCloser`).
 """
 
-from t2r_toolkit.human.glove import FINGERS, Glove, GloveSide, TaxelPlace, load_glove
-from t2r_toolkit.human.grasps import GRASPS, GraspCloser, GraspStyle, grasp, posture
-from t2r_toolkit.human.hand import (
+from t2r_toolkit.synth.human.glove import FINGERS, Glove, GloveSide, TaxelPlace, load_glove
+from t2r_toolkit.synth.human.grasps import GRASPS, GraspCloser, GraspStyle, grasp, posture
+from t2r_toolkit.synth.human.hand import (
     JOINT_NAMES,
     KEYPOINT_SITES,
     HumanHand,
@@ -19,8 +19,8 @@ from t2r_toolkit.human.hand import (
     keypoints_operator,
     operator_frame_from_keypoints,
 )
-from t2r_toolkit.human.params import HumanHandParams
-from t2r_toolkit.human.taxels import PARTS, GloveNoise, GloveReader, to_counts
+from t2r_toolkit.synth.human.params import HumanHandParams
+from t2r_toolkit.synth.human.taxels import PARTS, GloveNoise, GloveReader, to_counts
 
 __all__ = [
     "FINGERS",

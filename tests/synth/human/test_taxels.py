@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from t2r_toolkit.errors import ConfigError, T2RError, UnknownNameError
-from t2r_toolkit.human import (
+from t2r_toolkit.sensors.layout import load_layout
+from t2r_toolkit.sim.scene import new_scene
+from t2r_toolkit.synth.human import (
     FINGERS,
     GRASPS,
     JOINT_NAMES,
@@ -23,11 +25,9 @@ from t2r_toolkit.human import (
     load_glove,
     to_counts,
 )
-from t2r_toolkit.human.glove import DEFAULT_GLOVE
-from t2r_toolkit.sensors.layout import load_layout
-from t2r_toolkit.sim import new_scene
+from t2r_toolkit.synth.human.glove import DEFAULT_GLOVE
 
-LAYOUTS = Path(__file__).resolve().parents[2] / "t2r_toolkit" / "sensors" / "layouts"
+LAYOUTS = Path(__file__).resolve().parents[3] / "t2r_toolkit" / "sensors" / "layouts"
 SIDES = ("right", "left")
 
 

@@ -28,13 +28,13 @@ from t2r_toolkit.errors import ConfigError
 from t2r_toolkit.sensors.layout import TactileLayout, load_layout
 
 if TYPE_CHECKING:
-    from t2r_toolkit.human.params import HumanHandParams
+    from t2r_toolkit.synth.human.params import HumanHandParams
 
 FINGERS = ("thumb", "index", "middle", "ring", "little")
 """Finger names, thumb..little (the order of T1-T5 and of the bend sensors)."""
 SIDES = ("right", "left")
 DEFAULT_GLOVE = Path(__file__).with_name("juqiao_glove.toml")
-LAYOUT_DIR = Path(__file__).resolve().parents[1] / "sensors" / "layouts"
+LAYOUT_DIR = Path(__file__).resolve().parents[2] / "sensors" / "layouts"
 PALM_ROW_WIDTHS = (12, 15, 15, 15, 15)
 """Taxels per palm row, fingers -> wrist (the Juqiao palm grid)."""
 

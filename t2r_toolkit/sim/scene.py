@@ -15,7 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import mujoco
-import numpy as np
 
 from t2r_toolkit.hands.model import BaseMode, hand_mjspec
 from t2r_toolkit.hands.spec import HandSpec
@@ -75,10 +74,3 @@ def attach_hand(
     frame = scene.worldbody.add_frame(pos=list(pos), quat=list(quat))
     scene.attach(hand, prefix=prefix, frame=frame)
     return prefix
-
-
-def quat_from_matrix(R: np.ndarray) -> np.ndarray:
-    """A rotation matrix (3, 3) as a unit quaternion wxyz."""
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.asarray(R, float).reshape(9))
-    return q

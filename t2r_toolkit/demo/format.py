@@ -31,6 +31,7 @@ from typing import Any, Self
 import numpy as np
 
 from t2r_toolkit.errors import T2RError
+from t2r_toolkit.geometry import continuous_quats, slerp
 from t2r_toolkit.types import ChannelsFrame, Frame, HandMotionFrame, JointsFrame, ObjectPoseFrame, TaxelFrame
 
 log = logging.getLogger(__name__)
@@ -510,11 +511,11 @@ def _resample_stream(s: Stream, grid: np.ndarray) -> Stream:
         alpha = np.where(dt > 0, (grid - t[i]) / np.where(dt > 0, dt, 1.0), 0.0)
         flat = data.reshape(len(t), -1).astype(np.float64)
         if s.interp == "se3":
-            quats = _continuous(flat[:, 3:7])
+            quats = continuous_quats(flat[:, 3:7])
             pos = flat[i, :3] + alpha[:, None] * (flat[i + 1, :3] - flat[i, :3])
             out = np.concatenate([pos, slerp(quats[i], quats[i + 1], alpha)], axis=1)
         elif s.interp == "so3":
-            quats = _continuous(flat)
+            quats = continuous_quats(flat)
             out = slerp(quats[i], quats[i + 1], alpha)
         else:
             out = flat[i] + alpha[:, None] * (flat[i + 1] - flat[i])
@@ -526,29 +527,6 @@ def _resample_stream(s: Stream, grid: np.ndarray) -> Stream:
         out[~valid] = 0
     nan = np.full(len(grid), np.nan)
     return Stream(s.topic, grid.copy(), grid.copy(), nan, out, dict(s.meta), valid)
-
-
-def _continuous(q: np.ndarray) -> np.ndarray:
-    """(N, 4) quaternions with signs flipped so that consecutive ones have a non-negative dot product."""
-    dots = np.sum(q[1:] * q[:-1], axis=1)
-    signs = np.concatenate([[1.0], np.cumprod(np.where(dots < 0, -1.0, 1.0))])
-    return q * signs[:, None]
-
-
-def slerp(q0: np.ndarray, q1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-    """(M, 4) unit quaternions between ``q0`` and ``q1`` (M, 4) at fractions ``alpha`` (M,), shortest arc."""
-    q0 = q0 / np.linalg.norm(q0, axis=-1, keepdims=True)
-    q1 = q1 / np.linalg.norm(q1, axis=-1, keepdims=True)
-    dot = np.sum(q0 * q1, axis=-1)
-    q1 = np.where(dot[:, None] < 0, -q1, q1)
-    dot = np.clip(np.abs(dot), -1.0, 1.0)
-    theta = np.arccos(dot)
-    sin = np.sin(theta)
-    small = sin < 1e-9
-    w0 = np.where(small, 1.0 - alpha, np.sin((1.0 - alpha) * theta) / np.where(small, 1.0, sin))
-    w1 = np.where(small, alpha, np.sin(alpha * theta) / np.where(small, 1.0, sin))
-    out = w0[:, None] * q0 + w1[:, None] * q1
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 
 # ------------------------------------------------------------------------------------------------

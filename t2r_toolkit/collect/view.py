@@ -21,8 +21,8 @@ from collections.abc import Callable, Sequence
 import mujoco
 import numpy as np
 
+from t2r_toolkit.geometry import quat_from_matrix
 from t2r_toolkit.hands.spec import HUMAN_REGIONS
-from t2r_toolkit.sim import quat_from_matrix
 from t2r_toolkit.viewer import EXTRA, IDLE, MATCH, MISSED, MjView, RegionHighlighter
 
 log = logging.getLogger(__name__)

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from t2r_toolkit.human.glove import FINGERS, Glove, load_glove
-from t2r_toolkit.human.hand import HumanHand
+from t2r_toolkit.synth.human.glove import FINGERS, Glove, load_glove
+from t2r_toolkit.synth.human.hand import HumanHand
 
 PARTS = (*FINGERS, "palm")
 """`GloveReader.part_forces` order: the five fingers, then the palm."""

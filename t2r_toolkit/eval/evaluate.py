@@ -21,13 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
-from t2r_toolkit.contacts import ContactEvaluation, aggregate, evaluate_contacts, object_motion_error
-from t2r_toolkit.demo import Demo, read_demo
+from t2r_toolkit.demo.format import Demo, read_demo
 from t2r_toolkit.errors import T2RError
+from t2r_toolkit.eval.metrics import ContactEvaluation, aggregate, evaluate_contacts, object_motion_error
 from t2r_toolkit.hands.spec import HandSpec
-from t2r_toolkit.reconstruct import CONTACT_THRESHOLD_N, Mode, Reconstruction, Reconstructor
 from t2r_toolkit.sensors.robot_tactile import align_to_hand, robot_contacts
-from t2r_toolkit.touch import human_touch
+from t2r_toolkit.sensors.touch import human_touch
+from t2r_toolkit.sim.reconstruct import CONTACT_THRESHOLD_N, Mode, Reconstruction, Reconstructor
 
 DEFAULT_RATE_HZ = 30.0
 """The tracker's rate: object poses arrive at 30 Hz, so contacts are compared at 30 Hz."""
@@ -82,7 +82,7 @@ def scene_object(build: Callable):
     """The object of the task scene that ``build(scene)`` adds (see `scene_builder`), alone, as a `mujoco.MjSpec`."""
     import mujoco
 
-    from t2r_toolkit.reference import object_spec
+    from t2r_toolkit.reference.surface import object_spec
 
     scene = mujoco.MjSpec()
     instance = build(scene)
@@ -101,8 +101,8 @@ def demo_reference(spec: HandSpec, raw: Demo, demo: Demo, valid: np.ndarray, *, 
     """The kinematic reference of the ``valid`` frames of ``demo`` (``raw`` resampled): ``hand`` retargets the hand
     motion alone; ``contact`` also gets the object (its pose each frame, its geometry from the task scene) and puts
     the fingertips the human holds on the object onto it (`RetargetOptions.contact_targets`)."""
-    from t2r_toolkit.reference import OBJECT_AWARE
-    from t2r_toolkit.retarget import retarget_keypoints
+    from t2r_toolkit.reference.options import OBJECT_AWARE
+    from t2r_toolkit.retarget.offline import retarget_keypoints
 
     if reference not in REFERENCES.values():
         raise T2RError(f"reference {reference!r}: expected {' or '.join(map(repr, REFERENCES.values()))}")

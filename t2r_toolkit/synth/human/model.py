@@ -8,7 +8,7 @@ floating base (3 slides + 3 hinges on the palm, position actuators, gravity comp
 arm); every joint has a position actuator (its "muscles"). Flesh is capsules (phalanges; the thumb
 metacarpal with the thenar eminence) and a box (palm) with skin-soft contact. Sites ``kp_00`` ... ``kp_20``
 mark the 21 MANO keypoints at the joint centres and fingertips; ``taxel_<part>_r<row>c<col>_s<slot>`` sites on
-the palmar skin carry the glove's slots (`t2r_toolkit.human.glove`). `t2r_toolkit.human.hand` attaches it.
+the palmar skin carry the glove's slots (`t2r_toolkit.synth.human.glove`). `t2r_toolkit.synth.human.hand` attaches it.
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import numpy as np
 
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.hands.model import BASE_JOINTS
-from t2r_toolkit.human.glove import FINGERS, Glove, load_glove, place_taxels
-from t2r_toolkit.human.params import HumanHandParams
+from t2r_toolkit.synth.human.glove import FINGERS, Glove, load_glove, place_taxels
+from t2r_toolkit.synth.human.params import HumanHandParams
 
 Side = str  # "right" | "left"
 KEYPOINT_SITES = tuple(f"kp_{i:02d}" for i in range(21))

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from t2r_toolkit.demo import Demo
+from t2r_toolkit.demo.format import Demo
 from t2r_toolkit.errors import T2RError, UnknownNameError
 from t2r_toolkit.sensors.layout import TactileLayout, Thresholds, binarize, load_layout, recording_thresholds
 

@@ -29,8 +29,8 @@ from types import MappingProxyType
 import numpy as np
 
 from t2r_toolkit.errors import UnknownNameError
-from t2r_toolkit.human.glove import FINGERS
-from t2r_toolkit.human.model import JOINT_NAMES
+from t2r_toolkit.synth.human.glove import FINGERS
+from t2r_toolkit.synth.human.model import JOINT_NAMES
 
 _FINGER_OF = np.array([FINGERS.index(n.split("_")[0]) for n in JOINT_NAMES])  # joint -> finger index
 

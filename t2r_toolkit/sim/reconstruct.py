@@ -24,7 +24,7 @@ import numpy as np
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.hands.model import HandModel
 from t2r_toolkit.hands.spec import HandSpec
-from t2r_toolkit.sim import attach_hand, new_scene
+from t2r_toolkit.sim.scene import attach_hand, new_scene
 
 Mode = Literal["tracked", "free", "guided"]
 CONTACT_THRESHOLD_N = 0.5

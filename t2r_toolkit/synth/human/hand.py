@@ -10,7 +10,7 @@
 
 The operator frame (`operator_frame_from_keypoints`): origin at the wrist (kp 0), z towards the middle MCP
 (kp 9), x out of the palm, y towards the thumb for a right hand and towards the little finger for a left hand.
-The model itself is built in `t2r_toolkit.human.model`.
+The model itself is built in `t2r_toolkit.synth.human.model`.
 """
 
 from __future__ import annotations
@@ -22,8 +22,9 @@ import numpy as np
 
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.hands.model import BASE_JOINTS
-from t2r_toolkit.human.glove import FINGERS, Glove, TaxelPlace, load_glove, place_taxels
-from t2r_toolkit.human.model import (
+from t2r_toolkit.sim.scene import new_scene
+from t2r_toolkit.synth.human.glove import FINGERS, Glove, TaxelPlace, load_glove, place_taxels
+from t2r_toolkit.synth.human.model import (
     _FLEXION,
     JOINT_NAMES,
     KEYPOINT_SITES,
@@ -33,8 +34,7 @@ from t2r_toolkit.human.model import (
     human_hand_mjspec,
     joint_table,
 )
-from t2r_toolkit.human.params import HumanHandParams
-from t2r_toolkit.sim import new_scene
+from t2r_toolkit.synth.human.params import HumanHandParams
 
 __all__ = ["JOINT_NAMES", "KEYPOINT_SITES", "HumanHand", "attach_human_hand", "build_human_hand",
            "human_hand_mjspec", "human_operator_frame", "keypoints_operator", "operator_frame_from_keypoints"]

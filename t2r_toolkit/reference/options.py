@@ -1,0 +1,149 @@
+"""Options of the kinematic reference (`RetargetOptions`) and the object-aware preset `OBJECT_AWARE`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Literal
+
+from t2r_toolkit.errors import T2RError
+from t2r_toolkit.hands.spec import HandSpec
+
+
+class OptionsError(T2RError):
+    """A retargeting option is out of range."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class RetargetOptions:
+    """How the kinematic reference maps human motion to a robot hand (keyword-only; None = the hand file's)."""
+
+    scale: float | None = None
+    """Human keypoint vectors (about the wrist) are multiplied by this; None: the hand file's ``retarget.scale``."""
+    lowpass_cutoff_hz: float | None = None
+    """First-order low-pass on the targets (keypoints and wrist pose) [Hz]; None: the hand file's; 0: off."""
+    posture_cost: float | None = None
+    """Weight of the posture task (pulls towards the rest pose) relative to a keypoint of weight 1 whose error is
+    measured in hand lengths; None: the hand file's ``retarget.posture_cost``."""
+    wrist: Literal["free", "fixed"] = "free"
+    """free: the floating base follows T_world_wrist · T_wrist_base; fixed: fingers only, in the base frame."""
+    keypoints: Literal["all", "tips"] = "all"
+    """all: every correspondence of the hand file; tips: its fingertips only (as the peers' vector retargeting: the
+    fingers' shape is then free, which reaches out-of-scale targets better)."""
+    tip_offset: Literal["origin", "surface"] = "origin"
+    """origin: fingertip keypoints drive the declared frames; surface: the point of the tip's collision surface
+    furthest along the finger (the human tip keypoint lies on the skin)."""
+    pinch: bool = True
+    """DexPilot-style pinch projection: close the thumb and a fingertip when the human pinches."""
+    pinch_close_m: float = 0.03
+    """Human thumb-to-fingertip distance [m] at and below which the robot tips are brought together."""
+    pinch_open_m: float = 0.05
+    """Distance [m] at and above which the targets are the plain scaled keypoints (linear blend between)."""
+    pinch_gap_m: float = 0.0
+    """Distance [m] left between the two tip targets of a full pinch (collision avoidance keeps the pads apart)."""
+    collision: bool = True
+    """Keep different fingers, and fingers and palm, apart (velocity-damper limits on the collision geoms)."""
+    collision_min_distance_m: float = 0.002
+    collision_detection_m: float = 0.01
+    """Geom pairs closer than this [m] get a limit row."""
+    collision_gain: float = 0.85
+    """Fraction (0, 1] of the remaining distance a pair may close per iteration."""
+    object_min_distance_m: float = 0.001
+    contact_targets: bool = False
+    """Object-aware fingertips (needs the object: ``obstacle`` and its pose every frame): a fingertip the human
+    holds within ``contact_open_m`` of the object's surface is drawn to the surface point nearest the human's own
+    (unscaled) tip, ``contact_squeeze_m`` inside it. The plain targets scale the human's grasp about the wrist, so
+    on a hand larger than the human's they open the grasp by the scale (the human's 6.5-8 cm between thumb and
+    index keypoints on a 6 cm cube become 8-10 cm at scale 1.25) and a position-controlled hand never presses.
+    The fingers then do not avoid the object (the palm still does). Needs ``tip_offset='surface'``; the
+    object-aware reference is `OBJECT_AWARE`."""
+    contact_close_m: float = 0.015
+    """Human tip to object surface distance [m] at and below which the tip target is the contact target."""
+    contact_open_m: float = 0.03
+    """Distance [m] at and above which the tip target is the plain one (linear blend between)."""
+    contact_squeeze_m: float = 0.01
+    """Depth [m] of the contact target inside the object: a PD-controlled finger presses with about its joint
+    stiffness times the angle this depth takes (LEAP: ~0.3 N at the tip per millimetre)."""
+    iterations: int = 3
+    """Most solver iterations per frame (warm-started); fewer once the keypoints are within ``tolerance_m``, the
+    objective gains less than ``converged`` or a step is below ``step_tolerance``."""
+    first_iterations: int = 100
+    """Iterations per seed of a cold start (the first frame, and after a reset or re-acquisition)."""
+    cold_tolerance_m: float = 5e-4
+    """A cold start stops trying seeds once every finger's keypoints are this close [m]."""
+    cold_seeds: int = 8
+    """A cold start solves from this many seeds (rest, mid-range, then random) and keeps, finger by finger, the best:
+    joint limits give single-seed IK local minima on strongly flexed fingers."""
+    step_tolerance: float = 2e-4
+    """[rad] stop iterating a frame once the largest joint step is below this."""
+    tolerance_m: float = 2.5e-4
+    """[m] stop iterating a frame once every weighted keypoint is this close to its target."""
+    converged: float = 1e-3
+    """Stop iterating a frame once an iteration lowers the objective by less than this fraction (a compromise
+    between unreachable targets has been found)."""
+    max_step: float = 0.15
+    """[rad] (or [m] for slides) largest joint step of one iteration: keeps the collision rows' linearisation valid
+    (a finger moves at most about a centimetre per iteration) and cold starts from tunnelling through fingers."""
+    damping: float = 1e-4
+    """Levenberg-Marquardt damping on every joint step."""
+    lm_damping: float = 0.1
+    """Error-scaled damping of the keypoint tasks (steadies unreachable targets)."""
+    limit_gain: float = 0.95
+    wrist_cost: float = 30.0
+    """Weight of the base (wrist) task relative to a keypoint of weight 1 (free wrist): the floating base moves off
+    the wrist only a little, to help fingers that cannot reach. ``math.inf``: the base is exactly
+    T_world_wrist · T_wrist_base and the fingers are solved in its frame (no floating base in the IK; faster)."""
+    jump_m: float = 0.06
+    """A keypoint moving more than this [m] from the last accepted frame is a jump: the output is held."""
+    wrist_jump_m: float = 0.15
+    """The same for the wrist position [m] (free wrist)."""
+    max_held: int = 15
+    """After this many consecutive held frames: a jump is accepted as a re-acquisition; missing keypoints
+    mark the frames rejected (the output stays held)."""
+    fused_tasks: bool = True
+    """One mink task for all keypoints (same QP as one FrameTask each, several times faster)."""
+
+    def __post_init__(self) -> None:
+        positive = ("pinch_close_m", "pinch_open_m", "contact_close_m", "contact_open_m", "collision_detection_m",
+                    "collision_gain", "jump_m", "wrist_jump_m", "step_tolerance", "limit_gain", "max_step",
+                    "tolerance_m", "converged")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise OptionsError(f"retarget option {name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("damping", "lm_damping", "wrist_cost", "pinch_gap_m", "collision_min_distance_m",
+                     "object_min_distance_m", "contact_squeeze_m"):
+            if not getattr(self, name) >= 0:
+                raise OptionsError(f"retarget option {name} must be >= 0, got {getattr(self, name)!r}")
+        for name in ("scale", "posture_cost"):
+            value = getattr(self, name)
+            if value is not None and not value > 0 and not (name == "posture_cost" and value == 0):
+                raise OptionsError(f"retarget option {name} must be > 0, got {value!r}")
+        if self.lowpass_cutoff_hz is not None and not self.lowpass_cutoff_hz >= 0:
+            raise OptionsError(f"retarget option lowpass_cutoff_hz must be >= 0 (0 = off), got {self.lowpass_cutoff_hz!r}")
+        if self.pinch_open_m <= self.pinch_close_m:
+            raise OptionsError(f"pinch_open_m ({self.pinch_open_m}) must exceed pinch_close_m ({self.pinch_close_m})")
+        if self.contact_open_m <= self.contact_close_m:
+            raise OptionsError(f"contact_open_m ({self.contact_open_m}) must exceed contact_close_m "
+                               f"({self.contact_close_m})")
+        if self.contact_targets and self.tip_offset != "surface":
+            raise OptionsError("contact_targets put the fingertips' surface on the object: set tip_offset='surface'")
+        if self.collision_gain > 1 or self.limit_gain > 1:
+            raise OptionsError("collision_gain and limit_gain must be in (0, 1]")
+        for name, valid in (("wrist", ("free", "fixed")), ("tip_offset", ("origin", "surface")),
+                            ("keypoints", ("all", "tips"))):
+            if getattr(self, name) not in valid:
+                raise OptionsError(f"retarget option {name} must be one of {', '.join(valid)}, got {getattr(self, name)!r}")
+        if min(self.iterations, self.first_iterations, self.max_held, self.cold_seeds) < 1:
+            raise OptionsError("iterations, first_iterations, cold_seeds and max_held must be >= 1")
+
+    def resolved(self, spec: HandSpec) -> RetargetOptions:
+        """These options with every None replaced by the hand file's ``[retarget]`` default."""
+        cutoff = self.lowpass_cutoff_hz
+        if cutoff is None:
+            cutoff = spec.retarget.lowpass_cutoff_hz or 0.0
+        return replace(self, scale=self.scale or spec.retarget.scale, lowpass_cutoff_hz=cutoff,
+                       posture_cost=spec.retarget.posture_cost if self.posture_cost is None else self.posture_cost)
+
+
+OBJECT_AWARE = RetargetOptions(tip_offset="surface", contact_targets=True)
+"""The object-aware kinematic reference (``kinematic:contact`` in `t2r eval` and `t2r collect`, the teachers'
+default): fingertips the human holds on the object are put on it."""

@@ -1,0 +1,140 @@
+"""The kinematic reference as a streaming retargeter: guards -> low-pass -> mink IK -> `RobotTarget`."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from t2r_toolkit.errors import T2RError
+from t2r_toolkit.hands.spec import HandSpec
+from t2r_toolkit.reference.guards import KeypointGuard
+from t2r_toolkit.types import HandMotionFrame, ObjectPoseFrame
+
+if TYPE_CHECKING:  # the IK (mink) loads on first use, not when the plugin registers
+    from t2r_toolkit.reference.options import RetargetOptions
+from t2r_toolkit.retarget.contract import RobotTarget, resolve_hand
+
+
+class _LowPass:
+    """First-order low-pass on keypoints (21, 3) and the wrist pose (7,), by timestamps."""
+
+    def __init__(self, cutoff_hz: float):
+        self.cutoff_hz = cutoff_hz
+        self.reset()
+
+    def reset(self) -> None:
+        self._t: float | None = None
+        self._dt: float | None = None
+        self._kp: np.ndarray | None = None
+        self._wrist: np.ndarray | None = None
+
+    def __call__(self, t: float, keypoints: np.ndarray, wrist: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+        if self.cutoff_hz <= 0:
+            return keypoints, wrist
+        if self._t is not None and math.isfinite(t) and t > self._t:
+            self._dt = t - self._t
+        if self._kp is None or self._dt is None:
+            alpha = 1.0
+        else:
+            alpha = 1.0 - math.exp(-2 * math.pi * self.cutoff_hz * self._dt)
+        self._t = t if math.isfinite(t) else self._t
+        self._kp = keypoints.copy() if self._kp is None else self._kp + alpha * (keypoints - self._kp)
+        if wrist is not None:
+            wrist = np.asarray(wrist, float)
+            if self._wrist is None:
+                self._wrist = wrist.copy()
+            else:
+                quat = wrist[3:] if np.dot(wrist[3:], self._wrist[3:]) >= 0 else -wrist[3:]
+                self._wrist[:3] += alpha * (wrist[:3] - self._wrist[:3])
+                q = self._wrist[3:] + alpha * (quat - self._wrist[3:])
+                self._wrist[3:] = q / np.linalg.norm(q)
+            wrist = self._wrist.copy()
+        return self._kp.copy(), wrist
+
+
+class KinematicRetargeter:
+    """The kinematic reference as a streaming retargeter: guards -> low-pass -> mink IK -> `RobotTarget`.
+
+    ``obstacle``: an object model (MjSpec or MJCF path; its first body is the object frame) that the hand must not
+    penetrate when ``push`` is given the object's pose."""
+
+    def __init__(self, hand: HandSpec | str, options: RetargetOptions | None = None, *, obstacle=None):
+        from t2r_toolkit.reference.ik import KinematicReference
+
+        self.spec = resolve_hand(hand)
+        self.reference = KinematicReference(self.spec, options, obstacle=obstacle)
+        self.options = opt = self.reference.options
+        self.free = opt.wrist == "free"
+        self.guard = KeypointGuard(side=self.spec.side, used=self.reference.human_index.tolist(), jump_m=opt.jump_m,
+                                   wrist_jump_m=opt.wrist_jump_m, max_held=opt.max_held, check_wrist=self.free,
+                                   hand=f"{self.spec.name!r}")
+        self.filter = _LowPass(opt.lowpass_cutoff_hz or 0.0)
+        self.has_object = obstacle is not None
+        self.reset()
+
+    @property
+    def dof(self) -> int:
+        return self.spec.dof
+
+    @property
+    def joint_names(self) -> list[str]:
+        return list(self.spec.joints)
+
+    def reset(self) -> None:
+        """Forget the stream: the next frame is a cold start with the first-frame checks."""
+        self.reference.reset()
+        self.guard.reset()
+        self.filter.reset()
+        rest = self.reference.q_rest[self.reference.hand.qpos_adr].copy()
+        self._last = RobotTarget(t=math.nan, q=rest, status="held", reason="no frame yet")
+
+    def push(self, frame: HandMotionFrame, object_pose: np.ndarray | ObjectPoseFrame | None = None) -> RobotTarget:
+        """One frame of hand motion (operator-frame keypoints, T_world_wrist) -> one `RobotTarget`.
+
+        Raises `KeypointError` on systematic input mistakes (units, frame, side); holds the last output on
+        missing keypoints and jumps (see ``status``)."""
+        t0 = time.perf_counter()
+        wrist = np.asarray(frame.wrist, float) if self.free else None
+        verdict = self.guard.check(frame.keypoints, wrist, side=frame.side)
+        if not verdict.accept:
+            last = self._last
+            return replace(last, t=frame.t, status=verdict.status, reason=verdict.reason, flags=(), error_m=math.nan,
+                           timing={"total_ms": 1e3 * (time.perf_counter() - t0), "ik_ms": 0.0, "iterations": 0})
+        if verdict.status == "reacquired":
+            self.filter.reset()
+            self.reference.cold_start()
+        keypoints, wrist = self.filter(frame.t, np.asarray(frame.keypoints, float), wrist)
+        pose = object_pose.pose if isinstance(object_pose, ObjectPoseFrame) else object_pose
+        if pose is not None and not self.has_object:
+            raise T2RError("push() got an object pose but the retargeter has no object model: "
+                           "build it with obstacle=... (an MJCF or MjSpec of the object)")
+        if pose is not None and not np.all(np.isfinite(pose)):
+            pose = None
+        step = self.reference.step(keypoints, wrist if self.free else np.asarray(frame.wrist, float), pose)
+        flags = tuple(f"pinch:{finger}" for finger, w in step.pinch.items() if w >= 0.5)
+        flags += tuple(f"contact:{finger}" for finger, w in step.contact.items() if w >= 0.5)
+        if step.collision_rows:
+            flags += ("collision",)
+        target = RobotTarget(t=frame.t, q=step.q, base_pose=step.base_pose, q_base=step.q_base,
+                             timing={"total_ms": 1e3 * (time.perf_counter() - t0), "ik_ms": step.ik_ms,
+                                     "iterations": step.iterations},
+                             status=verdict.status, reason=verdict.reason, flags=flags, error_m=step.error_m)
+        self._last = target
+        return target
+
+
+def contact_retargeter(hand: HandSpec | str, *, obstacle) -> KinematicRetargeter:
+    """The object-aware kinematic reference (``kinematic:contact``): fingertips the human holds on the object are
+    put on it (`RetargetOptions.contact_targets`); ``push`` needs the object pose with every frame."""
+    from t2r_toolkit.reference.options import OBJECT_AWARE
+
+    return KinematicRetargeter(hand, OBJECT_AWARE, obstacle=obstacle)
+
+
+contact_retargeter.needs_object = True
+"""A retargeter factory with this attribute is called ``factory(spec, obstacle=object MjSpec)`` and pushed
+``(frame, object_pose)``; others are called ``factory(spec)`` and pushed ``frame``."""
