@@ -9,15 +9,15 @@ FoundationPose object poses (30 Hz), each on its own clock with its own noise, i
 
 - `config`: `SynthConfig` (rates and clocks, noise, retries, assistance bounds), `load_synth_config`;
 - `runner`: `synthesize` (keep or retry), `run_attempt` (one simulated attempt), `SynthResult`;
-- `scripts`: the scripted human (`Demonstrator` primitives, `Script`), one module per task (`pick`, `rotate`,
+- `scripts`: the scripted human (`Demonstrator` primitives, `Script`); `catalog`: the scripts by task; one module per task (`pick`, `rotate`,
   `wipe`, `drawer`); `grasping` fits a grasp style to an object; `motion` holds the pose arithmetic;
 - `assist`: the weak virtual controller and its log; `streams`: the simulated devices;
 - `driver`: ``synthetic:TASK?...``, the demonstrator as a live sensor source (`SyntheticDriver`).
 """
 
+from t2r_toolkit.synth.catalog import get_script, scripts
 from t2r_toolkit.synth.config import SynthConfig, load_synth_config
 from t2r_toolkit.synth.runner import SynthesisError, SynthResult, demo_filename, run_attempt, synthesize
-from t2r_toolkit.synth.scripts import get_script, scripts
 
 __all__ = [
     "SynthConfig",

@@ -31,10 +31,11 @@ from t2r_toolkit.errors import T2RError, UnknownNameError
 from t2r_toolkit.geometry import quat_from_matrix
 from t2r_toolkit.sim.scene import new_scene
 from t2r_toolkit.synth.assist import Assist, AssistLog
+from t2r_toolkit.synth.catalog import get_script
 from t2r_toolkit.synth.config import SynthConfig
 from t2r_toolkit.synth.human import HumanHandParams, attach_human_hand
 from t2r_toolkit.synth.motion import unwrap_angles
-from t2r_toolkit.synth.scripts import Demonstrator, get_script
+from t2r_toolkit.synth.scripts import Demonstrator
 from t2r_toolkit.synth.streams import DeviceClock, GloveSim, ManusSim, TrackerSim
 from t2r_toolkit.tasks import get_task
 from t2r_toolkit.types import Frame

@@ -29,13 +29,11 @@ from t2r_toolkit.config import StrictModel
 from t2r_toolkit.errors import ConfigError, T2RError, UnknownNameError
 from t2r_toolkit.geometry import quat_mul, yaw_quat
 from t2r_toolkit.tasks.objects import ObjectConfig, Piece, object_mesh
+from t2r_toolkit.tasks.tracker import TASK_PREFIX, TaskTracker
 
 if TYPE_CHECKING:
     import trimesh
 
-    from t2r_toolkit.tasks.tracker import TaskTracker
-
-TASK_PREFIX = "task/"
 TABLE_GEOM = TASK_PREFIX + "table"
 
 

@@ -15,15 +15,27 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
 
 from t2r_toolkit.errors import T2RError
 
-if TYPE_CHECKING:
-    from t2r_toolkit.tasks.base import TaskInstance
+TASK_PREFIX = "task/"
+"""Everything a task adds to a scene is named ``task/...``; bodies under any other prefix are hands."""
+
+
+class TaskInstance(Protocol):
+    """What a tracker reads of the task instance it follows (`t2r_toolkit.tasks.base.TaskInstance` has it)."""
+
+    task: str
+    object_body: str
+    object_joint: str
+    table: Any
+    fixture_geoms: tuple[str, ...]
+    limits: Any
+    success_level: float
 
 
 @dataclass(frozen=True)
@@ -49,8 +61,6 @@ class TaskTracker(ABC):
     still are."""
 
     def __init__(self, instance: TaskInstance, model: mujoco.MjModel, *, hands: Sequence[str] | None = None):
-        from t2r_toolkit.tasks.base import TASK_PREFIX
-
         self.instance = instance
         self.model = model
         self.t = math.nan
