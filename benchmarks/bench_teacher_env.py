@@ -59,7 +59,7 @@ def run_raw(env: TeacherEnv, start: np.ndarray, log: list) -> tuple[float, np.nd
     qpos, qvel, ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
     b.bind("sensordata")  # the env reads it every step: the raw loop copies it out too
     b.state[:] = start
-    k, oq, ov = env.substeps, env._obj_q, env._obj_v
+    k, oq, ov = env.substeps, env.scene.object_qadr, env.scene.object_vadr
     t0 = time.perf_counter()
     for c, guided, held in log:
         ctrl[:] = c

@@ -22,14 +22,12 @@ import mujoco
 import numpy as np
 
 from t2r_toolkit.errors import T2RError
-from t2r_toolkit.hands.model import HandModel
 from t2r_toolkit.hands.spec import HandSpec
-from t2r_toolkit.sim.scene import attach_hand, new_scene
+from t2r_toolkit.sim.handsim import ROBOT_PREFIX, HandObjectScene
 
 Mode = Literal["tracked", "free", "guided"]
 CONTACT_THRESHOLD_N = 0.5
 """[N] the paper's simulated-contact threshold, for fingertip and palm regions alike."""
-ROBOT_PREFIX = "robot/"
 
 
 @dataclass(frozen=True)
@@ -60,6 +58,8 @@ class Reconstruction:
     mode: str
     completion: float | None = None
     failure: str | None = None
+    success: bool | None = None
+    """The task's own success: completion at its success level and no failure (None without a task tracker)."""
     details: dict = field(default_factory=dict)
 
 
@@ -76,30 +76,24 @@ class Reconstructor:
             raise T2RError(f"reconstruction mode {mode!r}: expected tracked, free or guided")
         if mode == "guided" and guide_after is None:
             raise T2RError("guided reconstruction needs guide_after [s]")
-        scene = new_scene()
-        self.instance = build_task(scene)
-        attach_hand(scene, spec, prefix=ROBOT_PREFIX, touch=self.instance.object_body)
-        self.model = scene.compile()
+        self.scene = HandObjectScene(spec, build_task, prefix=ROBOT_PREFIX)
+        self.instance, self.model, self.hand = self.scene.instance, self.scene.model, self.scene.hand
         self.data = mujoco.MjData(self.model)
-        self.hand = HandModel(spec, self.model, prefix=ROBOT_PREFIX)
-        if not self.hand.floating:
-            raise T2RError(f"hand {spec.name!r} was built without a floating base")
         self.mode, self.threshold, self.guide_after = mode, threshold, guide_after
-        joint = self.model.joint(self.instance.object_joint)
-        self._obj_type = int(self.model.jnt_type[joint.id])
-        self._obj_qadr, self._obj_dadr = int(joint.qposadr[0]), int(joint.dofadr[0])
-        self._obj_body = self.model.body(self.instance.object_body).id
-        self._base_dof = self.model.jnt_dofadr[self.model.joint(ROBOT_PREFIX + "base_x").id]
         self.track_task = track_task
         self.tracker = self._new_tracker()
         self.t = 0.0
 
+    def _rows(self):
+        """This one world's state as the (1, ...) arrays `HandObjectScene` takes."""
+        d = self.data
+        return d.qpos[None], d.qvel[None], d.ctrl[None]
+
     def reset(self, q: np.ndarray, q_base: np.ndarray, object_pose: np.ndarray | None = None) -> None:
         """Start at joint angles ``q (dof,)``, base joints ``q_base (6,)`` and the object at ``object_pose``."""
         mujoco.mj_resetData(self.model, self.data)
-        self.hand.set_q(self.data, self.hand.clip(q))
-        self.data.qpos[self.hand.base_qpos_adr] = q_base
-        self.data.ctrl[self.hand.actuator_ids] = np.concatenate([self.hand.clip(q), q_base])
+        qpos, qvel, ctrl = self._rows()
+        self.scene.place_hand(qpos, ctrl, np.concatenate([q, q_base])[None])
         if object_pose is not None:
             self._hold(object_pose)
         mujoco.mj_forward(self.model, self.data)
@@ -114,16 +108,8 @@ class Reconstructor:
 
     def _hold(self, pose: np.ndarray) -> None:
         """Put the object on ``pose`` (7,) with zero velocity (free joint), or its slide at the projected opening."""
-        if self._obj_type == mujoco.mjtJoint.mjJNT_FREE:
-            self.data.qpos[self._obj_qadr:self._obj_qadr + 7] = pose
-            self.data.qvel[self._obj_dadr:self._obj_dadr + 6] = 0.0
-        else:  # a slide (drawer): the displacement of the tracked body along the joint axis
-            axis = self.data.xaxis[self.model.joint(self.instance.object_joint).id]
-            anchor = self.data.xanchor[self.model.joint(self.instance.object_joint).id]
-            offset = self.data.xpos[self._obj_body] - anchor
-            opening = float(np.dot(np.asarray(pose[:3]) - offset - anchor, axis)) + self.data.qpos[self._obj_qadr]
-            self.data.qpos[self._obj_qadr] = opening
-            self.data.qvel[self._obj_dadr] = 0.0
+        qpos, qvel, _ = self._rows()
+        self.scene.hold(qpos, qvel, self.scene.object_q(pose)[None])
 
     def step(self, q_target: np.ndarray, q_base_target: np.ndarray, dt: float,
              object_pose: np.ndarray | None = None) -> ContactState:
@@ -132,7 +118,7 @@ class Reconstructor:
         held = self.mode == "tracked" or (self.mode == "guided" and self.t >= self.guide_after)
         if held and object_pose is None:
             raise T2RError(f"{self.mode} reconstruction needs the object pose every frame")
-        self.data.ctrl[self.hand.actuator_ids] = np.concatenate([self.hand.clip(q_target), q_base_target])
+        self.scene.set_targets(self.data.ctrl[None], np.concatenate([q_target, q_base_target])[None])
         substeps = max(1, round(dt / self.model.opt.timestep))
         for _ in range(substeps):
             if held:
@@ -142,11 +128,12 @@ class Reconstructor:
             self._hold(object_pose)
             mujoco.mj_fwdPosition(self.model, self.data)
             mujoco.mj_sensorPos(self.model, self.data)
-        forces = self.hand.region_forces(self.data)
+        forces = self.scene.region_forces(self.data.sensordata[None])[0]
         self.t += substeps * self.model.opt.timestep
         if self.tracker is not None:
             self.tracker.update(self.model, self.data, self.t)
-        pose = np.concatenate([self.data.xpos[self._obj_body], self.data.xquat[self._obj_body]])
+        body = self.scene.object_body
+        pose = np.concatenate([self.data.xpos[body], self.data.xquat[body]])
         return ContactState(self.t, forces >= self.threshold, forces, pose, 1000 * (time.perf_counter() - start))
 
     def run(self, t: np.ndarray, q: np.ndarray, q_base: np.ndarray, object_pose: np.ndarray | None) -> Reconstruction:
@@ -163,9 +150,10 @@ class Reconstructor:
             state = self.step(q[i], q_base[i], float(dts[i]) if i else self.model.opt.timestep,
                               None if object_pose is None else object_pose[i])
             contact[i], forces[i], poses[i], ms[i] = state.contact, state.forces, state.object_pose, state.compute_ms
-        completion = failure = None
+        completion = failure = success = None
         details = {}
         if self.tracker is not None:
             completion, failure, details = self.tracker.completion(), self.tracker.failed(), self.tracker.details()
+            success = self.tracker.success()
         return Reconstruction(np.asarray(t, float), contact, forces, poses, ms, tuple(self.hand.region_names),
-                              self.mode, completion, failure, details)
+                              self.mode, completion, failure, success, details)

@@ -35,10 +35,9 @@ from tensordict import TensorDict
 
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.geometry import quat_error_rotvec
-from t2r_toolkit.hands.model import BASE_JOINTS, HandModel
+from t2r_toolkit.hands.model import BASE_JOINTS
 from t2r_toolkit.hands.spec import HandSpec
-from t2r_toolkit.sim.reconstruct import ROBOT_PREFIX
-from t2r_toolkit.sim.scene import attach_hand, new_scene
+from t2r_toolkit.sim.handsim import HandObjectScene
 from t2r_toolkit.teacher.config import TeacherConfig
 from t2r_toolkit.teacher.curriculum import GuidedToFree
 from t2r_toolkit.teacher.data import TeacherData, TeacherDataError
@@ -48,7 +47,6 @@ log = logging.getLogger(__name__)
 
 _UNSTABLE = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                               mujoco.mjtWarning.mjWARN_BADQACC)]
-_LAYOUT = ("nq", "nv", "nu", "na", "nbody", "njnt", "ngeom", "nsensordata", "neq", "nmocap")
 
 
 class TeacherNaNError(T2RError):
@@ -77,26 +75,20 @@ class StepRecord:
     terms: dict
 
 
-def scene_models(spec: HandSpec, data: TeacherData) -> tuple[list[mujoco.MjModel], list]:
-    """One compiled scene per demonstration (its task, object and seed; the hand at the origin), with the
-    `TaskInstance` it built. All must share one MjData layout (same object, same hand)."""
+def demo_scenes(spec: HandSpec, data: TeacherData) -> list[HandObjectScene]:
+    """One hand + task scene per demonstration (its task, object and seed). All must share one MjData layout (same
+    object, same hand) to be stepped in one batch."""
     from t2r_toolkit.tasks import get_task
 
     task = get_task(data.task)
-    models, instances = [], []
-    for d in data.demos:
-        scene = new_scene()
-        inst = task.build(scene, object=data.object, seed=d.seed, randomize=d.randomize)
-        attach_hand(scene, spec, prefix=ROBOT_PREFIX, touch=inst.object_body)
-        models.append(scene.compile())
-        instances.append(inst)
-    first = models[0]
-    for d, m in zip(data.demos[1:], models[1:]):
-        diff = [f"{k} {getattr(m, k)} vs {getattr(first, k)}" for k in _LAYOUT if getattr(m, k) != getattr(first, k)]
+    scenes = [HandObjectScene(spec, lambda scene, d=d: task.build(scene, object=data.object, seed=d.seed,
+                                                                 randomize=d.randomize)) for d in data.demos]
+    for d, scene in zip(data.demos[1:], scenes[1:]):
+        diff = scenes[0].same_layout(scene)
         if diff:
             raise TeacherDataError(f"{d.name}: its scene differs in structure from {data.demos[0].name}'s "
                                    f"({', '.join(diff)}): one teacher per object")
-    return models, instances
+    return scenes
 
 
 class TeacherEnv(VecEnv):
@@ -118,32 +110,19 @@ class TeacherEnv(VecEnv):
         self.rng = np.random.default_rng(config.seed if seed is None else seed)
         D = len(data.demos)
 
-        models, instances = scene_models(spec, data)
-        self.models, self.instances = models, instances
-        model = self.model = models[0]
-        self.hand = HandModel(spec, model, prefix=ROBOT_PREFIX)
+        self.scenes = scenes = demo_scenes(spec, data)
+        self.scene = scene = scenes[0]
+        self.models = [sc.model for sc in scenes]
+        model = self.model = scene.model
+        self.hand = scene.hand
         self.dof = dof = spec.dof
         self.num_actions = A = dof + len(BASE_JOINTS)
-        self.substeps = max(1, round(1.0 / (data.rate_hz * model.opt.timestep)))
+        self.substeps = scene.substeps(data.rate_hz)
         self.dt = self.substeps * model.opt.timestep
-
-        base_ids = [model.joint(ROBOT_PREFIX + n).id for n in BASE_JOINTS]
-        self._q_adr = np.r_[self.hand.qpos_adr, model.jnt_qposadr[base_ids]].astype(int)
-        self._v_adr = np.r_[self.hand.dof_adr, model.jnt_dofadr[base_ids]].astype(int)
-        self._act = self.hand.actuator_ids.astype(int)
-        self._lower = np.r_[self.hand.lower, np.full(6, -np.inf)]
-        self._upper = np.r_[self.hand.upper, np.full(6, np.inf)]
+        self._q_adr, self._v_adr = scene.q_adr, scene.v_adr
         self.a_max = residual_limits(spec)
         self._action_scale = ecfg.actions.scale * self.a_max
-
-        # the object: a free joint (pose = its qpos) or a slide (drawer: pose moves along the joint axis)
-        joint = model.joint(instances[0].object_joint)
-        self._free_object = int(model.jnt_type[joint.id]) == int(mujoco.mjtJoint.mjJNT_FREE)
-        if not self._free_object and int(model.jnt_type[joint.id]) != int(mujoco.mjtJoint.mjJNT_SLIDE):
-            raise T2RError(f"task {data.task!r}: the object joint must be free or a slide")
-        qa, va = int(joint.qposadr[0]), int(joint.dofadr[0])
-        self._obj_q = np.arange(qa, qa + (7 if self._free_object else 1))
-        self._obj_v = np.arange(va, va + (6 if self._free_object else 1))
+        self._free_object = scene.object_free
 
         # references, padded to the longest demonstration by repeating its last frame
         self.lengths = data.lengths
@@ -151,26 +130,15 @@ class TeacherEnv(VecEnv):
         K = len(spec.region_names)
         self._ref_q = np.zeros((D, T, A))
         self._ref_pose = np.zeros((D, T, 7))
-        self._ref_obj_q = np.zeros((D, T, len(self._obj_q)))
+        self._ref_obj_q = np.zeros((D, T, len(scene.object_qadr)))
         self._c_h = np.zeros((D, T, K))
-        self._slide = np.zeros((D, 3, 3))  # per demo: body position at q0, joint axis, (q0, 0, 0)
-        self._slide_quat = np.zeros((D, 4))
-        for i, (d, m, inst) in enumerate(zip(data.demos, models, instances)):
+        self._slide = np.stack([sc.slide for sc in scenes])  # (D, 11) per demo (`HandObjectScene.slide`)
+        for i, d in enumerate(data.demos):
             pad = lambda x: np.concatenate([x, np.repeat(x[-1:], T - len(x), axis=0)])
             self._ref_q[i] = pad(d.q_full)
             self._ref_pose[i] = pad(d.object_pose)
             self._c_h[i] = pad(d.human_contact.astype(float))
-            if self._free_object:
-                self._ref_obj_q[i] = self._ref_pose[i]
-                self._ref_obj_q[i, :, 3:] /= np.linalg.norm(self._ref_obj_q[i, :, 3:], axis=1, keepdims=True)
-            else:
-                md = mujoco.MjData(m)
-                mujoco.mj_forward(m, md)
-                body = m.body(inst.object_body).id
-                axis = md.xaxis[joint.id].copy()
-                self._slide[i] = [md.xpos[body], axis, [md.qpos[qa], 0, 0]]
-                self._slide_quat[i] = md.xquat[body]
-                self._ref_obj_q[i, :, 0] = md.qpos[qa] + (self._ref_pose[i, :, :3] - md.xpos[body]) @ axis
+            self._ref_obj_q[i] = scene.object_q(self._ref_pose[i], self._slide[i])
 
         self.curriculum = curriculum if curriculum is not None else GuidedToFree(self.lengths, config.curriculum)
         self.max_episode_length = int(T - 1)
@@ -179,7 +147,7 @@ class TeacherEnv(VecEnv):
         self.demo = np.arange(N) % D
         self.batch = mujoco.batch.Batch(model, N, nthread=ecfg.threads)
         if D > 1:
-            self.batch.set_models([models[d] for d in self.demo])
+            self.batch.set_models([self.models[d] for d in self.demo])
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
         self._ctrl = self.batch.bind("ctrl")
@@ -228,8 +196,7 @@ class TeacherEnv(VecEnv):
         a = self._action_scale * u
         d, p = self.demo, self._phase
         nxt = p + 1
-        target = np.clip(self._ref_q[d, nxt] + a, self._lower, self._upper)
-        self._ctrl[:, self._act] = target
+        target = self.scene.set_targets(self._ctrl, self._ref_q[d, nxt] + a)
         guided = self.curriculum.guided(d, nxt)
         self._simulate(guided, self._ref_obj_q[d, nxt])
         self._check_stable()
@@ -255,6 +222,14 @@ class TeacherEnv(VecEnv):
         self.steps += 1
         return obs, rew, dones_t.long(), extras
 
+    def current(self) -> StepRecord:
+        """Every env's state now (after a reset: frame p placed on its reference), as a `StepRecord` whose target is
+        the clipped reference at p and whose reward is zero."""
+        d, p = self.demo, self._phase
+        zero = np.zeros(self.num_envs)
+        return StepRecord(d.copy(), p.copy(), self.scene.clip(self._ref_q[d, p]), self._c_r.copy(), self._forces.copy(),
+                          self._pose.copy(), self.curriculum.guided(d, p), zero, {name: zero for name in TERMS})
+
     # -- physics ---------------------------------------------------------------------------------------------
     def _simulate(self, guided: np.ndarray, hold: np.ndarray) -> None:
         """One control step: free envs by physics; guided envs with the object held on ``hold`` (N, nq_obj)."""
@@ -267,11 +242,9 @@ class TeacherEnv(VecEnv):
         g = np.flatnonzero(guided)
         rows, held = g[:, None], hold[g]
         for _ in range(k):
-            self._qpos[rows, self._obj_q] = held
-            self._qvel[rows, self._obj_v] = 0.0
+            self.scene.hold(self._qpos, self._qvel, held, rows)
             b.step(ids=guided, nstep=1)
-        self._qpos[rows, self._obj_q] = held
-        self._qvel[rows, self._obj_v] = 0.0
+        self.scene.hold(self._qpos, self._qvel, held, rows)
 
     def _reset(self, ids: np.ndarray, frames: np.ndarray) -> None:
         """Place envs ``ids`` on their reference at ``frames``, then one physics step towards it (`Reconstructor`)."""
@@ -279,26 +252,22 @@ class TeacherEnv(VecEnv):
         d = self.demo[ids]
         b.reset(ids, stage=int(mujoco.mjtStage.mjSTAGE_NONE))
         self._warn_seen[ids] = self._warning_counts()[ids]
-        q = np.clip(self._ref_q[d, frames], self._lower, self._upper)
         rows = ids[:, None]
-        self._qpos[rows, self._q_adr] = q
-        self._ctrl[rows, self._act] = q
+        self.scene.place_hand(self._qpos, self._ctrl, self._ref_q[d, frames], rows)
         held = self._ref_obj_q[d, frames]
-        self._qpos[rows, self._obj_q] = held
-        self._qvel[rows, self._obj_v] = 0.0
+        self.scene.hold(self._qpos, self._qvel, held, rows)
         b.forward(ids)
         guided = self.curriculum.guided(d, frames)
         mask = np.zeros(self.num_envs, bool)
         mask[ids] = True
         if guided.any():
-            self._qpos[ids[guided][:, None], self._obj_q] = held[guided]
+            self._qpos[ids[guided][:, None], self.scene.object_qadr] = held[guided]
         b.step(ids=mask, nstep=1)
         if guided.any():
-            self._qpos[ids[guided][:, None], self._obj_q] = held[guided]
-            self._qvel[ids[guided][:, None], self._obj_v] = 0.0
+            self.scene.hold(self._qpos, self._qvel, held[guided], ids[guided][:, None])
         self._check_stable()
         self._phase[ids] = frames
-        forces = self.hand.region_forces(self._sensordata[ids])
+        forces = self.scene.region_forces(self._sensordata[ids])
         self._forces[ids] = forces
         self._c_r[ids] = forces >= self._threshold
         self._pose[ids] = self._object_pose(ids)
@@ -320,24 +289,16 @@ class TeacherEnv(VecEnv):
         return np.where(in_prefix, self.rng.integers(0, prefix_end), frames).astype(np.int64)
 
     def _object_pose(self, ids=slice(None)) -> np.ndarray:
-        q = self._qpos[ids][:, self._obj_q]
-        if self._free_object:
-            return q.copy()
-        d = self.demo[ids]
-        x0, axis, q0 = self._slide[d, 0], self._slide[d, 1], self._slide[d, 2, 0]
-        return np.concatenate([x0 + axis * (q[:, 0] - q0)[:, None], self._slide_quat[d]], axis=1)
+        return self.scene.object_pose(self._qpos[ids], self._slide[self.demo[ids]])
 
     def _read_state(self) -> None:
         self._c_r_prev = self._c_r.copy()
-        self._forces = self.hand.region_forces(self._sensordata)
+        self._forces = self.scene.region_forces(self._sensordata)
         self._c_r = self._forces >= self._threshold
         self._pose = self._object_pose()
 
     def _object_velocity(self) -> np.ndarray:
-        v = self._qvel[:, self._obj_v]
-        if self._free_object:
-            return v.copy()
-        return np.concatenate([self._slide[self.demo, 1] * v, np.zeros((self.num_envs, 3))], axis=1)
+        return self.scene.object_velocity(self._qvel, self._slide[self.demo])
 
     # -- observations ------------------------------------------------------------------------------------------
     def _observations(self) -> TensorDict:

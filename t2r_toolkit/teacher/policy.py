@@ -111,8 +111,9 @@ class Teacher:
         A, K = env.num_actions, len(data.regions)
         q_tar, contact = np.zeros((N, T, A)), np.zeros((N, T, K), bool)
         forces, pose, reward, ms = np.zeros((N, T, K)), np.zeros((N, T, 7)), np.zeros((N, T)), np.zeros((N, T))
-        q_tar[:, 0] = np.clip(env._ref_q[env.demo, 0], env._lower, env._upper)
-        contact[:, 0], forces[:, 0], pose[:, 0] = env._c_r, env._forces, env._pose
+        start = env.current()
+        q_tar[:, 0], contact[:, 0], forces[:, 0], pose[:, 0] = start.q_target, start.contact, start.forces, \
+            start.object_pose
         obs = env.get_observations()
         rows = np.arange(N)
         for k in range(1, T):

@@ -89,7 +89,7 @@ def test_guided_frames_hold_the_object_on_its_reference():
         assert guided == (k > T_f)
         if guided:
             np.testing.assert_allclose(pose, poses[k], atol=1e-12)
-            assert np.all(env._qvel[0, env._obj_v] == 0.0)
+            assert np.all(env._qvel[0, env.scene.object_vadr] == 0.0)
         elif k == T_f:
             assert pose[2] < poses[k, 2] - 0.02  # fell freely for 0.3 s
     assert env.curriculum.free_until[0] == T_f  # one env, window 4: no advance
@@ -218,4 +218,4 @@ def test_a_drawer_is_held_on_its_reference_opening_along_its_slide():
         env.step(torch.zeros(1, 22))
         if env.last.guided[0]:
             np.testing.assert_allclose(env.last.object_pose[0, :3], rest[:3] + k * 0.005 * axis, atol=1e-9)
-            assert env._qpos[0, env._obj_q[0]] == pytest.approx(k * 0.005)
+            assert env._qpos[0, env.scene.object_qadr[0]] == pytest.approx(k * 0.005)
