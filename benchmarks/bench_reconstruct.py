@@ -22,10 +22,11 @@ import mujoco
 import numpy as np
 
 from t2r_toolkit.demo.format import read_demo
-from t2r_toolkit.eval.evaluate import scene_builder
+from t2r_toolkit.demo.metadata import DemoMetadata
 from t2r_toolkit.plugins import get_plugins
-from t2r_toolkit.sim.reconstruct import Reconstructor
 from t2r_toolkit.retarget.offline import retarget_keypoints
+from t2r_toolkit.sim.objects import scene_builder
+from t2r_toolkit.sim.reconstruct import Reconstructor
 from t2r_toolkit.synth import synthesize
 
 RATE_HZ = 30.0
@@ -54,7 +55,7 @@ def main() -> None:
         ref = retarget_keypoints(spec, demo["/human/keypoints"].data[valid], wrist=demo["/human/wrist"].data[valid],
                                  t=demo["/human/keypoints"].t[valid])
         t = ref.t - ref.t[0]
-        rec = Reconstructor(spec, scene_builder(raw), track_task=False)
+        rec = Reconstructor(spec, scene_builder(DemoMetadata.of(raw)), track_task=False)
         row = {}
         for ts in TIMESTEPS:
             rec.model.opt.timestep = ts

@@ -32,11 +32,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from t2r_toolkit.geometry import invert
 from t2r_toolkit.hands.model import build_hand
 from t2r_toolkit.plugins import get_plugins
-from t2r_toolkit.reference.options import RetargetOptions
 from t2r_toolkit.reference.collision import collision_groups, pair_distances, penetration_depths
-from t2r_toolkit.geometry import invert
+from t2r_toolkit.reference.options import RetargetOptions
+from t2r_toolkit.retarget.contract import Observation
 from t2r_toolkit.retarget.kinematic import KinematicRetargeter
 from t2r_toolkit.types import HandMotionFrame
 
@@ -95,7 +96,7 @@ class Ours:
         self.k += 1
         frame = HandMotionFrame(t_device=self.k / 30, t_host=self.k / 30, wrist=np.array([0, 0, 0, 1.0, 0, 0, 0]),
                                 keypoints=kp_operator)
-        return self.retargeter.push(frame).q
+        return self.retargeter.push(Observation(frame.t, frame)).q
 
     def tips_in_input_frame(self, tips_base: np.ndarray) -> np.ndarray:
         return tips_base @ self.T_op_base[:3, :3].T + self.T_op_base[:3, 3]

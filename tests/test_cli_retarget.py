@@ -43,7 +43,7 @@ def test_demo_to_npz(tmp_path):
     path = tmp_path / "demo.mcap"
     with DemoWriter(path) as w:
         for k, kp in enumerate(_sequence(20)):
-            w.write_frame(frame(kp, t=10 + k / 30, wrist=[0.0, 0.0, 0.3, 1, 0, 0, 0]))
+            w.write_frame(frame(kp, t=10 + k / 30, wrist=[0.0, 0.0, 0.3, 1, 0, 0, 0]).hand)
     result = run_t2r("retarget", str(path), "--hand", "leap", "--out", str(tmp_path / "out.npz"), "--fixed-wrist")
     assert result.code == 0, result.err
     with np.load(tmp_path / "out.npz") as z:

@@ -257,12 +257,12 @@ def test_the_object_aware_retargeter_gets_the_tracked_pose_live(pick, tmp_path):
                          retargeter="kinematic:contact")
     collector = Collector(opt)
     hand = collector.hands[0]
-    assert hand.needs_object and hand.retargeter.reference.surface is not None
+    assert hand.needs.object_pose and hand.retargeter.reference.surface is not None
     flags, push = [], hand.worker._push
 
-    def spy(frame, pose):
-        assert pose.shape == (7,)
-        target = push(frame, pose)
+    def spy(obs):
+        assert obs.object_pose.shape == (7,)
+        target = push(obs)
         flags.extend(target.flags)
         return target
 
@@ -281,6 +281,7 @@ def test_a_remote_retargeter_gives_the_local_targets_and_raises_its_errors(pick)
 
     from t2r_toolkit.errors import T2RError
     from t2r_toolkit.reference.guards import KeypointError
+    from t2r_toolkit.retarget.contract import Observation
     from t2r_toolkit.retarget.kinematic import KinematicRetargeter
     from t2r_toolkit.retarget.remote import RemoteRetargeter
 
@@ -293,16 +294,15 @@ def test_a_remote_retargeter_gives_the_local_targets_and_raises_its_errors(pick)
     try:
         remote.wait_ready(60.0)
         for f in frames:
-            a, b = local.push(f), remote.push(f)
+            a, b = local.push(Observation(f.t, f)), remote.push(Observation(f.t, f))
             np.testing.assert_array_equal(a.q, b.q)
             np.testing.assert_array_equal(a.q_base, b.q_base)
         with pytest.raises(KeypointError, match="labelled 'left'"):
-            remote.push(replace(frames[0], side="left"))
+            remote.push(Observation(frames[0].t, replace(frames[0], side="left")))
     finally:
         remote.close()
-    broken = RemoteRetargeter("kinematic", "no_such_hand")
     with pytest.raises(T2RError, match="no_such_hand"):
-        broken.wait_ready(60.0)
+        RemoteRetargeter("kinematic", "no_such_hand").wait_ready(60.0)
 
 
 def test_the_view_matches_hands_by_label_while_one_has_no_target_yet(pick, tmp_path):

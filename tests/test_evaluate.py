@@ -9,7 +9,8 @@ import pytest
 from conftest import run_t2r
 
 from t2r_toolkit.demo.format import DemoWriter, read_demo
-from t2r_toolkit.eval.evaluate import evaluate_demo, summary_rows, zero_order_hold
+from t2r_toolkit.demo.prepare import zero_order_hold
+from t2r_toolkit.eval.evaluate import evaluate_demo, summary_rows
 from t2r_toolkit.eval.metrics import evaluate_contacts
 from t2r_toolkit.plugins import get_plugins
 from t2r_toolkit.sensors.robot_tactile import align_to_hand
@@ -55,9 +56,10 @@ def test_the_object_aware_reference_presses_where_the_plain_one_opens_the_pinch(
     fingertips the human holds on the cube put on it (`kinematic:contact`), the free replay lifts it."""
     import mujoco
 
-    from t2r_toolkit.eval.evaluate import task_object
+    from t2r_toolkit.demo.metadata import DemoMetadata
+    from t2r_toolkit.sim.objects import scene_builder, task_object_geometry
 
-    obj = task_object(read_demo(pick_demo)).compile()
+    obj = task_object_geometry(scene_builder(DemoMetadata.of(read_demo(pick_demo)))).mjspec().compile()
     assert obj.ngeom == 1 and obj.geom_type[0] == mujoco.mjtGeom.mjGEOM_BOX
     np.testing.assert_allclose(obj.geom_size[0], 0.03, atol=0.01)  # the 6 cm cube, within the task's jitter
     spec = get_plugins().hands.get("leap")

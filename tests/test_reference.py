@@ -19,7 +19,7 @@ from t2r_toolkit.reference.ik import KinematicReference
 from t2r_toolkit.reference.limits import ContactAvoidanceLimit
 from t2r_toolkit.reference.options import OptionsError, RetargetOptions
 from t2r_toolkit.reference.surface import ObjectSurface
-from t2r_toolkit.retarget.contract import Retargeter, RobotTarget
+from t2r_toolkit.retarget.contract import Needs, Observation, Retargeter, RobotTarget
 from t2r_toolkit.retarget.kinematic import KinematicRetargeter
 from t2r_toolkit.retarget.offline import retarget_demo, retarget_keypoints
 from t2r_toolkit.types import HandMotionFrame
@@ -62,9 +62,11 @@ def human_keypoints(curl=(0.0,) * 5, spread: float = 0.0, side: str = "right") -
     return kp
 
 
-def frame(kp, t=0.0, wrist=(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0), side="right") -> HandMotionFrame:
-    return HandMotionFrame(t_device=t, t_host=t, wrist=np.asarray(wrist, float), keypoints=np.asarray(kp, float),
+def frame(kp, t=0.0, wrist=(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0), side="right", object_pose=None) -> Observation:
+    """One retargeter observation of keypoints ``kp`` (21, 3) (and the object's pose (7,), when given)."""
+    hand = HandMotionFrame(t_device=t, t_host=t, wrist=np.asarray(wrist, float), keypoints=np.asarray(kp, float),
                            side=side)
+    return Observation(t, hand, object_pose=None if object_pose is None else np.asarray(object_pose, float))
 
 
 def robot_keypoints(ref: KinematicReference, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -356,8 +358,8 @@ def test_object_is_not_penetrated():
     for with_object in (False, True):
         r = KinematicRetargeter(spec, RetargetOptions(wrist="free"), obstacle=_box_object() if with_object else None)
         for k in range(15):
-            target = r.push(frame(kp, t=k / 30, wrist=matrix_to_pose(T_world_wrist)),
-                            matrix_to_pose(T_world_obj) if with_object else None)
+            target = r.push(frame(kp, t=k / 30, wrist=matrix_to_pose(T_world_wrist),
+                                  object_pose=matrix_to_pose(T_world_obj) if with_object else None))
         depth[with_object] = _hand_in_box(spec, target, T_world_obj)
     assert depth[False] > 0.005
     assert depth[True] < 1e-3
@@ -408,7 +410,7 @@ def test_contact_targets_put_a_touching_fingertip_into_the_object_at_the_humans_
     r = KinematicRetargeter(spec, opts, obstacle=_box_object((half,) * 3))
     for k in range(10):
         plain.push(frame(kp, t=k / 30))
-        target = r.push(frame(kp, t=k / 30), obj)
+        target = r.push(frame(kp, t=k / 30, object_pose=obj))
     ref = r.reference
     index = next(row for row, human, _ in ref._contact_rows if human == 8)
     goal = kp[8] + side * (gap + opts.contact_squeeze_m)  # on that face, 10 mm inside
@@ -517,10 +519,11 @@ def test_all_nan_and_wrong_shapes_are_rejected():
 
 # -- the streaming and batch APIs ---------------------------------------------------------------------
 def test_registered_and_streaming():
-    factory = get_plugins()["retargeters"].get("kinematic")
-    assert factory is KinematicRetargeter
-    r = factory("allegro", RetargetOptions(wrist="free"))
-    assert isinstance(r, Retargeter)
+    from t2r_toolkit.retarget.registry import build_retargeter
+
+    built = build_retargeter("kinematic", get_plugins().hands.get("allegro"))
+    assert isinstance(built, KinematicRetargeter) and isinstance(built, Retargeter) and built.needs == Needs()
+    r = KinematicRetargeter("allegro", RetargetOptions(wrist="free"))
     target = r.push(frame(human_keypoints((0.2,) * 5), wrist=[0.1, 0.2, 0.3, 1, 0, 0, 0]))
     assert target.q.shape == (16,) and target.base_pose.shape == (7,) and target.q_base.shape == (6,)
     assert set(target.timing) == {"total_ms", "ik_ms", "iterations"} and target.timing["iterations"] >= 1
@@ -536,7 +539,7 @@ def test_retarget_demo_reads_the_hand_streams(tmp_path):
     with DemoWriter(path) as out:
         for k in range(30):
             kp = human_keypoints((0.2 + 0.01 * k,) * 5)
-            out.write_frame(frame(kp, t=100 + k / 30, wrist=[0.1 * k / 30, 0, 0.3, 1, 0, 0, 0]))
+            out.write_frame(frame(kp, t=100 + k / 30, wrist=[0.1 * k / 30, 0, 0.3, 1, 0, 0, 0]).hand)
     result = retarget_demo(path, "leap")
     assert result.q.shape == (30, 16) and result.base_pose.shape == (30, 7)
     assert np.allclose(result.t, 100 + np.arange(30) / 30)

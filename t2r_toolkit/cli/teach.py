@@ -72,9 +72,10 @@ def teach(
     object_name: Annotated[str | None, typer.Option("--object", help="Train on this object only "
                                                                       "(default: the demonstrations' one).")] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="Training seed (default: the preset's).")] = None,
-    reference: Annotated[str, typer.Option("--reference", help="contact (object-aware kinematic reference: tips the "
-                                                               "human holds on the object are put on it) or hand "
-                                                               "(the hand motion alone).")] = "contact",
+    reference: Annotated[str, typer.Option("--reference", help="The retargeter the residual is added to: "
+                                                               "kinematic:contact (object-aware: tips the human "
+                                                               "holds on the object are put on it) or kinematic "
+                                                               "(the hand motion alone).")] = "kinematic:contact",
     resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --out from its last checkpoint.")]
     = False,
 ) -> None:

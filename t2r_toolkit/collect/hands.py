@@ -6,13 +6,16 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.hands.spec import HUMAN_REGIONS, HandSpec
+from t2r_toolkit.retarget.contract import Observation
 from t2r_toolkit.retarget.remote import RemoteRetargeter
 from t2r_toolkit.sim.reconstruct import ContactState, Reconstructor
 from t2r_toolkit.types import HandMotionFrame
@@ -43,11 +46,11 @@ class RetargetWorker:
         self._thread = threading.Thread(target=self._run, name=f"retarget {name}", daemon=True)
         self._thread.start()
 
-    def submit(self, frame: HandMotionFrame, *args) -> None:
-        """Retarget ``frame`` (with ``args``, the object pose of an object-aware retargeter) next."""
+    def submit(self, obs: Observation) -> None:
+        """Retarget ``obs`` next (a newer observation replaces one not yet started)."""
         with self._cond:
             self._fresh = not self._busy
-            self._job = (frame, *args)
+            self._job = (obs,)
             self._cond.notify_all()
 
     def take(self, deadline: float) -> tuple[bool, Any] | None:
@@ -97,19 +100,24 @@ class HandSim:
         self.state: ContactState | None = None
         self.errors: dict[str, int] = {}
         self.worker = RetargetWorker(label, retargeter.push)
-        self.needs_object = bool(getattr(retargeter, "has_object", False))
-        """The retargeter is object-aware: it is pushed the tracked object pose with every frame."""
+        self.needs = retargeter.needs
+        self.history: deque[Observation] = deque(maxlen=self.needs.history)
 
     def close(self) -> None:
         self.worker.stop()
         if isinstance(self.retargeter, RemoteRetargeter):
             self.retargeter.close()
 
-    def submit(self, frame: HandMotionFrame, object_pose: np.ndarray) -> None:
-        if self.needs_object:
-            self.worker.submit(frame, object_pose)
-        else:
-            self.worker.submit(frame)
+    def submit(self, frame: HandMotionFrame, object_pose: np.ndarray, human9: np.ndarray | None) -> None:
+        """Retarget ``frame`` next, with what the retargeter needs: the tracked ``object_pose`` (7,), the human's
+        touch on this hand's regions (from ``human9``, T1..T5 P1..P4; None before the first glove frame), history."""
+        needs = self.needs
+        obs = Observation(t=frame.t, hand=frame, object_pose=object_pose if needs.object_pose else None,
+                          touch=human9[self.human_index] if needs.human_touch and human9 is not None else None)
+        if needs.history > 1:
+            self.history.append(obs)
+            obs = replace(obs, history=tuple(self.history))
+        self.worker.submit(obs)
 
     def take(self, deadline: float) -> None:
         """Adopt the worker's newest target, if one is ready by ``deadline``."""

@@ -24,8 +24,10 @@ from t2r_toolkit.collect.recorder import Recorder
 from t2r_toolkit.collect.sources import LiveTouch, Source, pose_at
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.hands.spec import HUMAN_REGIONS
+from t2r_toolkit.retarget.registry import build_retargeter, retargeter_needs
 from t2r_toolkit.retarget.remote import RemoteRetargeter
 from t2r_toolkit.sensors.base import Driver, open_driver, parse_uri, split_query
+from t2r_toolkit.sim.objects import task_object_geometry
 from t2r_toolkit.types import Frame, HandMotionFrame
 
 log = logging.getLogger(__name__)
@@ -107,18 +109,20 @@ class Collector:
             raise T2RError(f"the hands {', '.join(s.name for s in specs)} are of different sides; one person "
                            "drives them all, so give hands of one side")
         self.side = sides.pop()
-        factory = plugins["retargeters"].get(opt.retargeter)
+        needs = retargeter_needs(opt.retargeter)
+        if needs.future:  # refused before any source opens
+            build_retargeter(opt.retargeter, specs[0], live=True)
         self.recorder = Recorder()
         self.sources: list[Source] = []
         try:
             for item in opt.sources:
                 self.sources.append(self._open(item))
             self.scene = self._scene()
-            obstacle = self._object_model() if getattr(factory, "needs_object", False) else None
+            geometry = task_object_geometry(self.scene["build"], self.scene["object"]) if needs.object_geometry \
+                else None
             processes = opt.retarget_processes if opt.retarget_processes is not None else len(specs) > 1
             if processes:  # started together, then waited for: each imports the toolkit and builds its IK
-                xml = None if obstacle is None else obstacle.to_xml()
-                retargeters = [RemoteRetargeter(opt.retargeter, name, obstacle_xml=xml) for name in opt.hands]
+                retargeters = [RemoteRetargeter(opt.retargeter, name, geometry=geometry) for name in opt.hands]
                 try:
                     for r in retargeters:
                         r.wait_ready(60.0)
@@ -127,8 +131,7 @@ class Collector:
                         r.close()
                     raise
             else:
-                retargeters = [factory(spec) if obstacle is None else factory(spec, obstacle=obstacle)
-                               for spec in specs]
+                retargeters = [build_retargeter(opt.retargeter, spec, geometry=geometry, live=True) for spec in specs]
             self.hands = [HandSim(label, spec, r, self.scene["build"])
                           for label, spec, r in zip(_labels([s.name for s in specs]), specs, retargeters)]
             self.touch = self._touch()
@@ -204,12 +207,6 @@ class Collector:
         randomize = bool(self._meta("randomize")) if same and self._meta("randomize") is not None else True
         return {"task": task.name, "object": obj, "seed": seed, "randomize": randomize, "source": self._scene_keys(),
                 "build": lambda scene: task.build(scene, object=obj, seed=seed, randomize=randomize)}
-
-    def _object_model(self):
-        """The task object alone (an MjSpec), for an object-aware retargeter."""
-        from t2r_toolkit.eval.evaluate import scene_object
-
-        return scene_object(self.scene["build"])
 
     def _scene_keys(self) -> tuple:
         return tuple(self._meta(k) for k in ("task", "object", "seed", "randomize"))
@@ -349,7 +346,7 @@ class Collector:
             self._last_hand = key
             if hand_frame.side == self.side:
                 for h in self.hands:
-                    h.submit(hand_frame, pose)
+                    h.submit(hand_frame, pose, human9)
             elif not self._other_side:
                 log.warning("hand motion of the %s hand ignored: the hands are %s hands", hand_frame.side, self.side)
                 self._other_side += 1

@@ -2,8 +2,9 @@
 
 Per demonstration (all streams resampled onto one clock at ``rate_hz``):
 
-1. retarget the human hand motion: ``kinematic`` (the default; the hand motion alone), ``kinematic:contact``
-   (object-aware: fingertips the human holds on the object are put on it) or a teacher (``teacher:RUN``);
+1. retarget the human hand motion with any registered retargeter (`t2r_toolkit.retarget.registry`): ``kinematic``
+   (the default; the hand motion alone), ``kinematic:contact`` (object-aware), a teacher (``teacher:RUN``), a
+   plugin's; it gets what its `Needs` ask for (object pose and geometry, the human's touch, history);
 2. rebuild the demonstration's task scene (``task``, ``object``, ``seed`` in its metadata) and reconstruct the
    robot contacts ``c_R`` (tracked: the object on its tracked pose; free: the object by physics);
 3. *preference alignment*: ``c_R`` against the human's binarised touch aligned to the hand's regions;
@@ -21,12 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
-from t2r_toolkit.demo.format import Demo, read_demo
+from t2r_toolkit.demo.format import Demo
+from t2r_toolkit.demo.prepare import prepare, zero_order_hold
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.eval.metrics import ContactEvaluation, aggregate, evaluate_contacts, object_motion_error
 from t2r_toolkit.hands.spec import HandSpec
-from t2r_toolkit.sensors.robot_tactile import align_to_hand, robot_contacts
-from t2r_toolkit.sensors.touch import human_touch
+from t2r_toolkit.retarget.offline import run_retargeter
+from t2r_toolkit.retarget.registry import build_retargeter, retargeter_needs
+from t2r_toolkit.sensors.robot_tactile import robot_contacts
+from t2r_toolkit.sim.objects import scene_builder, task_object_geometry
 from t2r_toolkit.sim.reconstruct import CONTACT_THRESHOLD_N, Mode, Reconstruction, Reconstructor
 
 DEFAULT_RATE_HZ = 30.0
@@ -44,6 +48,8 @@ class DemoEvaluation:
     fidelity: ContactEvaluation | None
     completion: float | None
     failure: str | None
+    success: bool | None
+    """The task's own success (completion at its success level, no failure); None in tracked mode."""
     object_error: dict | None
     retarget_ms: float
     """Median retargeting time per frame [ms]."""
@@ -58,68 +64,6 @@ class DemoEvaluation:
     human: np.ndarray = field(repr=False)
     real: np.ndarray | None = field(repr=False, default=None)
     regions: tuple[str, ...] = ()
-
-
-def scene_builder(demo: Demo) -> Callable:
-    from t2r_toolkit.tasks.base import get_task
-
-    meta = demo.metadata
-    missing = [k for k in ("task", "seed") if k not in meta]
-    if missing:
-        raise T2RError(f"{demo.path or 'demo'}: metadata lacks {', '.join(missing)}: the task scene cannot be rebuilt")
-    task = get_task(str(meta["task"]))
-    obj, seed, randomize = meta.get("object"), int(meta["seed"]), bool(meta.get("randomize", True))
-    return lambda scene: task.build(scene, object=obj, seed=seed, randomize=randomize)
-
-
-def task_object(demo: Demo):
-    """The demonstration's object alone (a `mujoco.MjSpec`: its collision geoms in one body, the object frame),
-    rebuilt from its task scene: what an object-aware retargeter knows of it (`RetargetOptions.contact_targets`)."""
-    return scene_object(scene_builder(demo))
-
-
-def scene_object(build: Callable):
-    """The object of the task scene that ``build(scene)`` adds (see `scene_builder`), alone, as a `mujoco.MjSpec`."""
-    import mujoco
-
-    from t2r_toolkit.reference.surface import object_spec
-
-    scene = mujoco.MjSpec()
-    instance = build(scene)
-    model = scene.compile()
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    return object_spec(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, instance.object_body))
-
-
-REFERENCES = {"kinematic": "hand", "kinematic:contact": "contact"}
-"""`t2r eval --retargeter` names of the kinematic references: from the hand motion alone, or object-aware."""
-
-
-def demo_reference(spec: HandSpec, raw: Demo, demo: Demo, valid: np.ndarray, *, reference: str = "hand",
-                   progress: Callable[[int, int], None] | None = None):
-    """The kinematic reference of the ``valid`` frames of ``demo`` (``raw`` resampled): ``hand`` retargets the hand
-    motion alone; ``contact`` also gets the object (its pose each frame, its geometry from the task scene) and puts
-    the fingertips the human holds on the object onto it (`RetargetOptions.contact_targets`)."""
-    from t2r_toolkit.reference.options import OBJECT_AWARE
-    from t2r_toolkit.retarget.offline import retarget_keypoints
-
-    if reference not in REFERENCES.values():
-        raise T2RError(f"reference {reference!r}: expected {' or '.join(map(repr, REFERENCES.values()))}")
-    kw = {}
-    if reference == "contact":
-        kw = {"options": OBJECT_AWARE, "obstacle": task_object(raw),
-              "object_poses": demo["/object/pose"].data[valid].astype(float)}
-    return retarget_keypoints(spec, demo["/human/keypoints"].data[valid], wrist=demo["/human/wrist"].data[valid],
-                              t=demo["/human/keypoints"].t[valid], source=str(raw.path or "demo"), progress=progress,
-                              **kw)
-
-
-def zero_order_hold(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Zero-order hold of ``values`` (N, ...) sampled at ``t_src`` onto ``t``; before the first sample: the first."""
-    order = np.argsort(t_src, kind="stable")
-    idx = np.clip(np.searchsorted(t_src[order], t, side="right") - 1, 0, len(order) - 1)
-    return values[order][idx]
 
 
 ROBOT_CALIBRATION_S = 1.0
@@ -154,49 +98,30 @@ def _real_contacts(demo: Demo, spec: HandSpec, t: np.ndarray) -> np.ndarray | No
 def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = "kinematic", mode: Mode = "tracked",
                   rate_hz: float = DEFAULT_RATE_HZ, threshold: float = CONTACT_THRESHOLD_N,
                   progress: Callable[[int, int], None] | None = None) -> DemoEvaluation:
-    """Evaluate one demonstration on one hand."""
-    raw = path if isinstance(path, Demo) else read_demo(path)
-    name = Path(raw.path).stem if raw.path else "demo"
-    for topic in ("/human/keypoints", "/human/wrist", "/object/pose"):
-        if topic not in raw or len(raw[topic]) < 2:
-            raise T2RError(f"{raw.path or 'demo'}: needs the stream {topic} to evaluate")
-    teacher = retargeter.partition(":")[2] if retargeter.startswith("teacher:") else None
-    if teacher is not None and mode != "free":
-        raise T2RError(f"{retargeter}: a teacher is evaluated in free dynamics (the paper's protocol): pass --mode free")
-    if teacher is None and retargeter not in REFERENCES:
-        raise T2RError(f"retargeter {retargeter!r}: expected {', '.join(map(repr, REFERENCES))} or 'teacher:RUN' "
-                       "(a `t2r teach` run folder)")
-    demo = raw.resample(rate_hz)
-    valid = np.ones(len(demo["/human/keypoints"].t), bool)
-    for topic in ("/human/keypoints", "/human/wrist", "/object/pose", "/human/taxels"):
-        if topic in demo and demo[topic].valid is not None:
-            valid &= demo[topic].valid
-    if valid.sum() < 2:
-        raise T2RError(f"{raw.path or 'demo'}: the streams do not overlap in time")
-    t = demo["/human/keypoints"].t[valid]
-    if teacher is None:
-        ref = demo_reference(spec, raw, demo, valid, reference=REFERENCES[retargeter], progress=progress)
-    else:  # the teacher's closed-loop targets on this demonstration's reference (t2r_toolkit.teacher.export)
-        from t2r_toolkit.teacher.export import teacher_reference
-
-        ref = teacher_reference(teacher, raw, spec, t=t, rate_hz=rate_hz)
-    poses = demo["/object/pose"].data[valid].astype(float)
+    """Evaluate one demonstration on one hand with the registered retargeter ``retargeter``."""
+    needs = retargeter_needs(retargeter)
+    if needs.future and mode != "free":
+        raise T2RError(f"{retargeter}: a retargeter that needs the whole demonstration (a teacher) is evaluated in "
+                       "free dynamics (the paper's protocol): pass --mode free")
+    demo = prepare(path, rate_hz, touch=False, purpose="to evaluate")
+    build = scene_builder(demo.meta)
+    geometry = task_object_geometry(build, demo.meta.object or "object") if needs.object_geometry else None
+    ref = run_retargeter(build_retargeter(retargeter, spec, geometry=geometry), demo, progress=progress)
+    t, poses = demo.t, demo.object_pose
     # the task metric means nothing while the object follows its tracked pose: track it only in free mode
-    rec = Reconstructor(spec, scene_builder(raw), mode=mode, threshold=threshold, track_task=mode != "tracked")
+    rec = Reconstructor(spec, build, mode=mode, threshold=threshold, track_task=mode != "tracked")
     out: Reconstruction = rec.run(t - t[0], ref.q, ref.q_base, poses)
-    # binarise at the glove's own rate (its thresholds are calibrated over frames of that rate), then hold
-    touch = human_touch(raw)
-    human = align_to_hand(zero_order_hold(touch.t, touch.contact, t), spec)
+    human = demo.touch_on(spec)
     preference = evaluate_contacts(out.contact, human, t)
-    real = _real_contacts(raw, spec, t)
+    real = _real_contacts(demo.raw, spec, t)
     fidelity = None if real is None else evaluate_contacts(out.contact, real, t)
-    object_error = object_motion_error(out.object_pose, poses) if mode != "tracked" else None
-    return DemoEvaluation(name=name, hand=spec.name, mode=mode, preference=preference, fidelity=fidelity,
-                          completion=out.completion if mode != "tracked" else None, failure=out.failure,
-                          object_error=object_error, retarget_ms=float(np.median(ref.ms)),
-                          reconstruct_ms=float(np.median(out.compute_ms)), frames=len(t), t_start=float(t[0]),
-                          t=t - t[0],
-                          robot=out.contact, human=human, real=real,
+    tracked = mode == "tracked"
+    return DemoEvaluation(name=demo.name, hand=spec.name, mode=mode, preference=preference, fidelity=fidelity,
+                          completion=None if tracked else out.completion, failure=out.failure,
+                          success=None if tracked else out.success,
+                          object_error=None if tracked else object_motion_error(out.object_pose, poses),
+                          retarget_ms=float(np.median(ref.ms)), reconstruct_ms=float(np.median(out.compute_ms)),
+                          frames=len(t), t_start=float(t[0]), t=t - t[0], robot=out.contact, human=human, real=real,
                           regions=out.regions)
 
 
@@ -220,7 +145,7 @@ def _row(name: str, evals: Sequence[DemoEvaluation]) -> dict:
         "preference": pref,
         "fidelity": aggregate(fid).row() if fid else None,
         "completion_pct": 100 * float(np.mean(completion)) if completion else None,
-        "success": sum(1 for e in evals if e.completion is not None and e.completion >= 0.9 and e.failure is None),
+        "success": sum(1 for e in evals if e.success),
         "failures": [e.failure for e in evals if e.failure],
         "object_error_pct": float(np.mean(obj)) if obj else None,
         "retarget_ms": float(np.median([e.retarget_ms for e in evals])),

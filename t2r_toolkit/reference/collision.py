@@ -8,6 +8,8 @@ from typing import Literal
 import mujoco
 import numpy as np
 
+from t2r_toolkit.sim.objects import is_collision_geom
+
 
 # -- the hand's collision groups, derived from the kinematic tree ---------------------------------------
 @dataclass(frozen=True)
@@ -45,10 +47,6 @@ def refresh_body_collision(model: mujoco.MjModel) -> None:
         model.body_contype[b] = np.bitwise_or.reduce(model.geom_contype[geoms]) if len(geoms) else 0
         model.body_conaffinity[b] = np.bitwise_or.reduce(model.geom_conaffinity[geoms]) if len(geoms) else 0
         model.body_margin[b] = model.geom_margin[geoms].max() if len(geoms) else 0.0
-
-
-def is_collision_geom(model: mujoco.MjModel, g: int) -> bool:
-    return bool(model.geom_contype[g] or model.geom_conaffinity[g])
 
 
 def collision_groups(model: mujoco.MjModel, base_body: int, *, skip_bodies: set[int] = frozenset()) -> CollisionGroups:

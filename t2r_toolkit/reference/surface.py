@@ -8,10 +8,8 @@ import mujoco
 import numpy as np
 
 from t2r_toolkit.errors import T2RError
-from t2r_toolkit.geometry import body_matrix, invert
-from t2r_toolkit.reference.collision import is_collision_geom
-
-OBJECT_BODY = "t2r_object"
+from t2r_toolkit.geometry import body_matrix
+from t2r_toolkit.sim.objects import OBJECT_BODY, copy_geoms, is_collision_geom
 
 
 # -- geometry: fingertip surface points and an object to avoid -----------------------------------------
@@ -83,36 +81,6 @@ def add_object(mj: mujoco.MjSpec, obstacle: mujoco.MjSpec | str | Path) -> mujoc
     geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0 and is_collision_geom(model, g)]
     copy_geoms(mj, body, model, data, geoms, body_matrix(data, 1))
     return body
-
-
-def object_spec(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> mujoco.MjSpec:
-    """A model of ``body`` alone (its collision geoms in one body, the object frame) at the kinematics of ``data``:
-    the ``obstacle`` of a retargeter, cut from a whole scene."""
-    out = mujoco.MjSpec()
-    geoms = [g for g in np.nonzero(model.geom_bodyid == body)[0] if is_collision_geom(model, g)]
-    copy_geoms(out, out.worldbody.add_body(name=OBJECT_BODY), model, data, geoms, body_matrix(data, body))
-    return out
-
-
-def copy_geoms(mj: mujoco.MjSpec, body: mujoco.MjsBody, model: mujoco.MjModel, data: mujoco.MjData, geoms,
-               T_world_frame: np.ndarray) -> None:
-    """Add the compiled ``geoms`` (meshes included) to ``body`` of ``mj``, placed relative to ``T_world_frame`` (the
-    new body's frame, at the kinematics of ``data``)."""
-    T = invert(T_world_frame)
-    for g in geoms:
-        R = T[:3, :3] @ data.geom_xmat[g].reshape(3, 3)
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, R.reshape(9))
-        kw = {}
-        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
-            m = model.geom_dataid[g]
-            verts = model.mesh_vert[model.mesh_vertadr[m]:model.mesh_vertadr[m] + model.mesh_vertnum[m]]
-            faces = model.mesh_face[model.mesh_faceadr[m]:model.mesh_faceadr[m] + model.mesh_facenum[m]]
-            name = f"{body.name}_mesh{g}"
-            mj.add_mesh(name=name, uservert=verts.reshape(-1).tolist(), userface=faces.reshape(-1).tolist())
-            kw["meshname"] = name
-        body.add_geom(type=model.geom_type[g], size=model.geom_size[g].tolist(),
-                      pos=(T[:3, :3] @ data.geom_xpos[g] + T[:3, 3]).tolist(), quat=quat.tolist(), **kw)
 
 
 class ObjectSurface:

@@ -2,16 +2,25 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from t2r_toolkit.hookspecs import hookimpl
+from t2r_toolkit.retarget.contract import Needs, RetargeterType
 
-if TYPE_CHECKING:  # the IK (mink) loads on first use, not when the plugin registers
-    pass
-from t2r_toolkit.retarget.kinematic import KinematicRetargeter, contact_retargeter
+
+def _build_teacher(spec, *, argument=None, geometry=None):
+    from t2r_toolkit.teacher.retargeter import TeacherRetargeter
+
+    return TeacherRetargeter.load(spec, argument)
 
 
 @hookimpl
 def t2r_retargeters(register):
-    register("kinematic", KinematicRetargeter)
-    register("kinematic:contact", contact_retargeter)
+    from t2r_toolkit.retarget.kinematic import build_contact, build_kinematic
+
+    register("kinematic", RetargeterType(build_kinematic, Needs(), "the kinematic reference of the hand motion alone"))
+    register("kinematic:contact", RetargeterType(
+        build_contact, Needs(object_pose=True, object_geometry=True),
+        "object-aware: fingertips the human holds on the object are put on it"))
+    register("teacher", RetargeterType(
+        _build_teacher, Needs(object_pose=True, object_geometry=True, human_touch=True, future=True),
+        "a `t2r teach` run (RUN or RUN/model_<it>.pt) on its demonstrations' reference; offline, free dynamics",
+        argument="RUN"))

@@ -5,7 +5,7 @@ A retargeter declares what it `Needs`; the caller (offline: `t2r_toolkit.retarge
 `t2r collect`) gives it exactly that, one `Observation` per tick, and gets one `RobotTarget` back::
 
     kind = retargeter_type("kinematic:contact")          # t2r_toolkit.retarget.registry
-    retargeter = kind.build(spec, argument=None, geometry=ObjectGeometry.from_spec("cube", object_mjspec))
+    retargeter = kind.build(spec, argument=None, geometry=task_object_geometry(build))
     target = retargeter.push(Observation(t, hand=frame, object_pose=pose))
 
 A retargeter that needs the future of the demonstration (a teacher: ``Needs(future=True)``) implements
@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
@@ -27,10 +28,7 @@ from t2r_toolkit.reference.guards import Status
 from t2r_toolkit.types import HandMotionFrame
 
 if TYPE_CHECKING:
-    import mujoco
-
     from t2r_toolkit.demo.prepare import PreparedDemo
-    from t2r_toolkit.retarget.offline import RetargetResult
 
 Progress = Callable[[int, int], None]
 """``progress(done, total)``, called while a batch runs."""
@@ -61,71 +59,6 @@ class Needs:
         if self.history > 1:
             parts.append(f"history {self.history}")
         return ", ".join(parts) or "hand motion"
-
-
-@dataclass(frozen=True)
-class ObjectGeometry:
-    """The manipulated object alone: its collision geoms in one body whose frame is the object frame (what
-    `Observation.object_pose` places), as MJCF text so that it crosses process boundaries."""
-
-    name: str
-    xml: str
-
-    @classmethod
-    def from_spec(cls, name: str, spec: mujoco.MjSpec) -> ObjectGeometry:
-        return cls(name, spec.to_xml())
-
-    def mjspec(self) -> mujoco.MjSpec:
-        import mujoco
-
-        return mujoco.MjSpec.from_string(self.xml)
-
-    def surface_points(self, count: int, *, seed: int = 0) -> np.ndarray:
-        """(count, 3) [m] points sampled uniformly on the object's surface, in the object frame."""
-        import mujoco
-        import trimesh
-
-        model = self.mjspec().compile()
-        data = mujoco.MjData(model)
-        mujoco.mj_kinematics(model, data)
-        meshes = [m for m in (_geom_mesh(model, data, g) for g in range(model.ngeom)) if m is not None]
-        if not meshes:
-            raise T2RError(f"object {self.name!r} has no geometry to sample points on")
-        mesh = trimesh.util.concatenate(meshes)
-        points, _ = trimesh.sample.sample_surface(mesh, count, seed=seed)
-        return np.asarray(points, float)
-
-
-def _geom_mesh(model, data, g: int):
-    """A trimesh of compiled geom ``g`` in the world frame of ``data`` (None for planes and unknown types)."""
-    import mujoco
-    import trimesh
-
-    kind, size = model.geom_type[g], model.geom_size[g]
-    G = mujoco.mjtGeom
-    if kind == G.mjGEOM_BOX:
-        mesh = trimesh.creation.box(extents=2 * size)
-    elif kind == G.mjGEOM_SPHERE:
-        mesh = trimesh.creation.icosphere(subdivisions=3, radius=size[0])
-    elif kind == G.mjGEOM_CAPSULE:
-        mesh = trimesh.creation.capsule(height=2 * size[1], radius=size[0])
-    elif kind == G.mjGEOM_CYLINDER:
-        mesh = trimesh.creation.cylinder(radius=size[0], height=2 * size[1])
-    elif kind == G.mjGEOM_ELLIPSOID:
-        mesh = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
-        mesh.apply_scale(size)
-    elif kind == G.mjGEOM_MESH:
-        m = model.geom_dataid[g]
-        verts = model.mesh_vert[model.mesh_vertadr[m]:model.mesh_vertadr[m] + model.mesh_vertnum[m]]
-        faces = model.mesh_face[model.mesh_faceadr[m]:model.mesh_faceadr[m] + model.mesh_facenum[m]]
-        mesh = trimesh.Trimesh(verts.copy(), faces.copy(), process=False)
-    else:
-        return None
-    T = np.eye(4)
-    T[:3, :3] = data.geom_xmat[g].reshape(3, 3)
-    T[:3, 3] = data.geom_xpos[g]
-    mesh.apply_transform(T)
-    return mesh
 
 
 @dataclass(frozen=True)
@@ -172,6 +105,53 @@ class RobotTarget:
     @property
     def held(self) -> bool:
         return self.status in ("held", "rejected")
+
+
+@dataclass(frozen=True)
+class RetargetResult:
+    """A whole retargeted sequence (T frames)."""
+
+    hand: str
+    joints: tuple[str, ...]
+    t: np.ndarray
+    """(T,) [s]"""
+    q: np.ndarray
+    """(T, dof) [rad] in ``joints`` order."""
+    base_pose: np.ndarray | None
+    """(T, 7) world poses of the base body (free wrist) or None."""
+    q_base: np.ndarray | None
+    """(T, 6) floating-base joint targets (free wrist) or None."""
+    status: np.ndarray
+    """(T,) str: ok | held | rejected | reacquired."""
+    reasons: tuple[str | None, ...]
+    error_m: np.ndarray
+    """(T,) [m] keypoint error after each solve (NaN where held)."""
+    ms: np.ndarray
+    """(T,) [ms] time per frame."""
+
+    @property
+    def held(self) -> np.ndarray:
+        return np.isin(self.status, ("held", "rejected"))
+
+    def counts(self) -> dict[str, int]:
+        values, counts = np.unique(self.status, return_counts=True)
+        return {str(v): int(c) for v, c in zip(values, counts)}
+
+    def save(self, path: str | Path) -> Path:
+        """``.npy``: the (T, dof) joint targets only; ``.npz``: every array (q, base_pose, q_base, t, status, held,
+        error_m, ms, joints)."""
+        path = Path(path)
+        if path.suffix == ".npy":
+            np.save(path, self.q)
+        elif path.suffix == ".npz":
+            arrays = {"q": self.q, "t": self.t, "status": self.status.astype(str), "held": self.held,
+                      "error_m": self.error_m, "ms": self.ms, "joints": np.array(self.joints)}
+            if self.base_pose is not None:
+                arrays["base_pose"], arrays["q_base"] = self.base_pose, self.q_base
+            np.savez(path, **arrays)
+        else:
+            raise T2RError(f"{path}: unknown output type {path.suffix!r}; expected .npy (joint targets) or .npz (all)")
+        return path
 
 
 @runtime_checkable

@@ -12,11 +12,11 @@ import numpy as np
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.hands.spec import HandSpec
 from t2r_toolkit.reference.guards import KeypointGuard
-from t2r_toolkit.types import HandMotionFrame, ObjectPoseFrame
+from t2r_toolkit.retarget.contract import Needs, Observation, RobotTarget, resolve_hand
 
 if TYPE_CHECKING:  # the IK (mink) loads on first use, not when the plugin registers
     from t2r_toolkit.reference.options import RetargetOptions
-from t2r_toolkit.retarget.contract import RobotTarget, resolve_hand
+    from t2r_toolkit.sim.objects import ObjectGeometry
 
 
 class _LowPass:
@@ -73,7 +73,8 @@ class KinematicRetargeter:
                                    wrist_jump_m=opt.wrist_jump_m, max_held=opt.max_held, check_wrist=self.free,
                                    hand=f"{self.spec.name!r}")
         self.filter = _LowPass(opt.lowpass_cutoff_hz or 0.0)
-        self.has_object = obstacle is not None
+        self.needs = Needs(object_pose=obstacle is not None, object_geometry=obstacle is not None)
+        """With an obstacle: the object pose every tick (the hand avoids it; contact targets put tips on it)."""
         self.reset()
 
     @property
@@ -92,12 +93,14 @@ class KinematicRetargeter:
         rest = self.reference.q_rest[self.reference.hand.qpos_adr].copy()
         self._last = RobotTarget(t=math.nan, q=rest, status="held", reason="no frame yet")
 
-    def push(self, frame: HandMotionFrame, object_pose: np.ndarray | ObjectPoseFrame | None = None) -> RobotTarget:
-        """One frame of hand motion (operator-frame keypoints, T_world_wrist) -> one `RobotTarget`.
+    def push(self, obs: Observation) -> RobotTarget:
+        """One observation (operator-frame keypoints, T_world_wrist, the object pose when built with an obstacle)
+        -> one `RobotTarget`.
 
         Raises `KeypointError` on systematic input mistakes (units, frame, side); holds the last output on
         missing keypoints and jumps (see ``status``)."""
         t0 = time.perf_counter()
+        frame = obs.hand
         wrist = np.asarray(frame.wrist, float) if self.free else None
         verdict = self.guard.check(frame.keypoints, wrist, side=frame.side)
         if not verdict.accept:
@@ -108,8 +111,8 @@ class KinematicRetargeter:
             self.filter.reset()
             self.reference.cold_start()
         keypoints, wrist = self.filter(frame.t, np.asarray(frame.keypoints, float), wrist)
-        pose = object_pose.pose if isinstance(object_pose, ObjectPoseFrame) else object_pose
-        if pose is not None and not self.has_object:
+        pose = obs.object_pose
+        if pose is not None and not self.needs.object_pose:
             raise T2RError("push() got an object pose but the retargeter has no object model: "
                            "build it with obstacle=... (an MJCF or MjSpec of the object)")
         if pose is not None and not np.all(np.isfinite(pose)):
@@ -127,14 +130,18 @@ class KinematicRetargeter:
         return target
 
 
-def contact_retargeter(hand: HandSpec | str, *, obstacle) -> KinematicRetargeter:
-    """The object-aware kinematic reference (``kinematic:contact``): fingertips the human holds on the object are
-    put on it (`RetargetOptions.contact_targets`); ``push`` needs the object pose with every frame."""
+def build_kinematic(spec: HandSpec, *, argument: str | None = None, geometry: ObjectGeometry | None = None
+                    ) -> KinematicRetargeter:
+    """``kinematic``: the kinematic reference of the hand motion alone."""
+    return KinematicRetargeter(spec)
+
+
+def build_contact(spec: HandSpec, *, argument: str | None = None, geometry: ObjectGeometry | None = None
+                  ) -> KinematicRetargeter:
+    """``kinematic:contact``, the object-aware kinematic reference: fingertips the human holds on the object are put
+    on it (`RetargetOptions.contact_targets`); it needs the object's geometry and its pose every tick."""
     from t2r_toolkit.reference.options import OBJECT_AWARE
 
-    return KinematicRetargeter(hand, OBJECT_AWARE, obstacle=obstacle)
-
-
-contact_retargeter.needs_object = True
-"""A retargeter factory with this attribute is called ``factory(spec, obstacle=object MjSpec)`` and pushed
-``(frame, object_pose)``; others are called ``factory(spec)`` and pushed ``frame``."""
+    if geometry is None:
+        raise T2RError("kinematic:contact needs the object's geometry (the task's object)")
+    return KinematicRetargeter(spec, OBJECT_AWARE, obstacle=geometry.mjspec())

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from pathlib import Path
+from collections import deque
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -14,58 +14,18 @@ from t2r_toolkit.reference.guards import KeypointError, check_keypoints, check_s
 from t2r_toolkit.types import HandMotionFrame
 
 if TYPE_CHECKING:  # the IK (mink) loads on first use, not when the plugin registers
+    from t2r_toolkit.demo.prepare import PreparedDemo
     from t2r_toolkit.reference.options import RetargetOptions
 from t2r_toolkit.geometry import interp_poses
-from t2r_toolkit.retarget.contract import Progress, resolve_hand
+from t2r_toolkit.retarget.contract import (
+    Observation,
+    OfflineRetargeter,
+    Progress,
+    Retargeter,
+    RetargetResult,
+    resolve_hand,
+)
 from t2r_toolkit.retarget.kinematic import KinematicRetargeter
-
-
-# -- batch ----------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class RetargetResult:
-    """A whole retargeted sequence (T frames)."""
-
-    hand: str
-    joints: tuple[str, ...]
-    t: np.ndarray
-    """(T,) [s]"""
-    q: np.ndarray
-    """(T, dof) [rad] in ``joints`` order."""
-    base_pose: np.ndarray | None
-    """(T, 7) world poses of the base body (free wrist) or None."""
-    q_base: np.ndarray | None
-    """(T, 6) floating-base joint targets (free wrist) or None."""
-    status: np.ndarray
-    """(T,) str: ok | held | rejected | reacquired."""
-    reasons: tuple[str | None, ...]
-    error_m: np.ndarray
-    """(T,) [m] keypoint error after each solve (NaN where held)."""
-    ms: np.ndarray
-    """(T,) [ms] time per frame."""
-
-    @property
-    def held(self) -> np.ndarray:
-        return np.isin(self.status, ("held", "rejected"))
-
-    def counts(self) -> dict[str, int]:
-        values, counts = np.unique(self.status, return_counts=True)
-        return {str(v): int(c) for v, c in zip(values, counts)}
-
-    def save(self, path: str | Path) -> Path:
-        """``.npy``: the (T, dof) joint targets only; ``.npz``: every array (q, base_pose, q_base, t, status, held,
-        error_m, ms, joints)."""
-        path = Path(path)
-        if path.suffix == ".npy":
-            np.save(path, self.q)
-        elif path.suffix == ".npz":
-            arrays = {"q": self.q, "t": self.t, "status": self.status.astype(str), "held": self.held,
-                      "error_m": self.error_m, "ms": self.ms, "joints": np.array(self.joints)}
-            if self.base_pose is not None:
-                arrays["base_pose"], arrays["q_base"] = self.base_pose, self.q_base
-            np.savez(path, **arrays)
-        else:
-            raise T2RError(f"{path}: unknown output type {path.suffix!r}; expected .npy (joint targets) or .npz (all)")
-        return path
 
 
 def retarget_keypoints(hand: HandSpec | str, keypoints: np.ndarray, *, wrist: np.ndarray | None = None,
@@ -100,23 +60,41 @@ def retarget_keypoints(hand: HandSpec | str, keypoints: np.ndarray, *, wrist: np
     # the systematic checks on a typical frame, before any work
     check_keypoints(kp[np.nonzero(valid)[0][valid.sum() // 2]], spec.side, source=source, hand=f"{spec.name!r}",
                     fix_hint=fix_hint)
-    dof = spec.dof
+    identity = np.array([0.0, 0, 0, 1, 0, 0, 0])
+    wrist = np.repeat(identity[None], T, axis=0) if wrist is None else wrist
+    return stream_retargeter(retargeter, t, kp, wrist, object_poses=object_poses, side=side, progress=progress)
+
+
+def stream_retargeter(retargeter: Retargeter, t: np.ndarray, keypoints: np.ndarray, wrist: np.ndarray, *,
+                      object_poses: np.ndarray | None = None, touch: np.ndarray | None = None, side: str | None = None,
+                      progress: Progress | None = None) -> RetargetResult:
+    """Push a sequence through a streaming retargeter, one `Observation` per frame carrying what its `Needs` ask
+    for: ``t`` (T,) [s], ``keypoints`` (T, 21, 3), ``wrist`` (T, 7), ``object_poses`` (T, 7) (a NaN row: not tracked
+    at that frame), ``touch`` (T, K) bool on the hand's regions."""
+    spec, needs = retargeter.spec, retargeter.needs
+    for what, given in (("object_pose", object_poses), ("human_touch", touch)):
+        if getattr(needs, what) and given is None:
+            raise T2RError(f"retargeter for {spec.name!r} needs {what.replace('_', ' ')} every frame")
+    T, dof = len(t), spec.dof
     q = np.zeros((T, dof))
-    free = retargeter.free
-    base_pose = np.full((T, 7), np.nan) if free else None
-    q_base = np.full((T, 6), np.nan) if free else None
+    base_pose, q_base = np.full((T, 7), np.nan), np.full((T, 6), np.nan)
     status = np.empty(T, dtype=object)
     reasons: list[str | None] = []
-    error = np.full(T, np.nan)
-    ms = np.zeros(T)
-    identity = np.array([0.0, 0, 0, 1, 0, 0, 0])
+    error, ms = np.full(T, np.nan), np.zeros(T)
+    history: deque[Observation] = deque(maxlen=needs.history)
     step = max(1, T // 100)
     for k in range(T):
-        frame = HandMotionFrame(t_device=float(t[k]), t_host=float(t[k]), wrist=identity if wrist is None else wrist[k],
-                                keypoints=kp[k], side=side or spec.side)
-        target = retargeter.push(frame, None if object_poses is None else object_poses[k])
+        frame = HandMotionFrame(t_device=float(t[k]), t_host=float(t[k]), wrist=wrist[k], keypoints=keypoints[k],
+                                side=side or spec.side)
+        obs = Observation(t=float(t[k]), hand=frame,
+                          object_pose=object_poses[k] if needs.object_pose and object_poses is not None else None,
+                          touch=touch[k] if needs.human_touch else None)
+        if needs.history > 1:
+            history.append(obs)
+            obs = replace(obs, history=tuple(history))
+        target = retargeter.push(obs)
         q[k] = target.q
-        if free and target.base_pose is not None:
+        if target.base_pose is not None:
             base_pose[k], q_base[k] = target.base_pose, target.q_base
         status[k] = target.status
         reasons.append(target.reason)
@@ -124,8 +102,22 @@ def retarget_keypoints(hand: HandSpec | str, keypoints: np.ndarray, *, wrist: np
         ms[k] = target.timing.get("total_ms", 0.0)
         if progress is not None and (k % step == 0 or k == T - 1):
             progress(k + 1, T)
-    return RetargetResult(hand=spec.name, joints=tuple(spec.joints), t=t, q=q, base_pose=base_pose, q_base=q_base,
+    free = not np.isnan(base_pose).all()
+    return RetargetResult(hand=spec.name, joints=tuple(spec.joints), t=np.asarray(t, float), q=q,
+                          base_pose=base_pose if free else None, q_base=q_base if free else None,
                           status=status.astype(str), reasons=tuple(reasons), error_m=error, ms=ms)
+
+
+def run_retargeter(retargeter: Retargeter | OfflineRetargeter, demo: PreparedDemo, *,
+                   progress: Progress | None = None) -> RetargetResult:
+    """Any registered retargeter over a prepared demonstration: streamed frame by frame, or given the whole of it
+    when it needs the future (a teacher)."""
+    if retargeter.needs.future:
+        return retargeter.retarget_prepared(demo, progress=progress)
+    touch = demo.touch_on(retargeter.spec) if retargeter.needs.human_touch else None
+    return stream_retargeter(retargeter, demo.t, demo.keypoints, demo.wrist,
+                             object_poses=demo.object_pose if retargeter.needs.object_pose else None, touch=touch,
+                             progress=progress)
 
 
 def retarget_demo(demo, hand: HandSpec | str, options: RetargetOptions | None = None, *, obstacle=None,

@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+from typing import TYPE_CHECKING
 
 from t2r_toolkit.errors import T2RError
-from t2r_toolkit.types import HandMotionFrame
+from t2r_toolkit.retarget.contract import Observation, RobotTarget
+
+if TYPE_CHECKING:
+    from t2r_toolkit.sim.objects import ObjectGeometry
 
 log = logging.getLogger(__name__)
+
 
 class RemoteRetargeter:
     """A registered retargeter in a process of its own (spawned): ``push`` sends the frame and waits for its target
@@ -17,19 +22,23 @@ class RemoteRetargeter:
     and `wait_ready` as they were raised there.
 
         remote = RemoteRetargeter("kinematic", "leap"); remote.wait_ready(30.0)
-        target = remote.push(frame)           # on a `RetargetWorker` thread
+        target = remote.push(obs)             # on a `RetargetWorker` thread
         remote.close()
     """
 
-    def __init__(self, retargeter: str, hand: str, *, obstacle_xml: str | None = None):
+    def __init__(self, retargeter: str, hand: str, *, geometry: ObjectGeometry | None = None):
+        from t2r_toolkit.plugins import get_plugins
+        from t2r_toolkit.retarget.registry import retargeter_needs
+
+        self.spec = get_plugins().hands.get(hand)
+        self.needs = retargeter_needs(retargeter)
         ctx = multiprocessing.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(target=_serve_retargeter, args=(child, retargeter, hand, obstacle_xml),
+        self._process = ctx.Process(target=_serve_retargeter, args=(child, retargeter, hand, geometry),
                                     name=f"t2r retarget {hand}", daemon=True)
         self._process.start()
         child.close()
         self.name = hand
-        self.has_object = obstacle_xml is not None
 
     @property
     def pid(self) -> int:
@@ -44,8 +53,8 @@ class RemoteRetargeter:
             self.close()
             raise value
 
-    def push(self, frame: HandMotionFrame, *args):
-        self._conn.send((frame, args))
+    def push(self, obs: Observation) -> RobotTarget:
+        self._conn.send(obs)
         try:
             ok, value = self._conn.recv()
         except EOFError:
@@ -67,18 +76,13 @@ class RemoteRetargeter:
         self._conn.close()
 
 
-def _serve_retargeter(conn, name: str, hand: str, obstacle_xml: str | None) -> None:
-    """The body of a `RemoteRetargeter` process: build the retargeter, then answer frames until told to stop."""
+def _serve_retargeter(conn, name: str, hand: str, geometry: ObjectGeometry | None) -> None:
+    """The body of a `RemoteRetargeter` process: build the retargeter, then answer observations until told to stop."""
     try:
-        import mujoco
-
         from t2r_toolkit.plugins import get_plugins
+        from t2r_toolkit.retarget.registry import build_retargeter
 
-        plugins = get_plugins()
-        spec = plugins.hands.get(hand)
-        factory = plugins["retargeters"].get(name)
-        retargeter = factory(spec) if obstacle_xml is None else factory(
-            spec, obstacle=mujoco.MjSpec.from_string(obstacle_xml))
+        retargeter = build_retargeter(name, get_plugins().hands.get(hand), geometry=geometry, live=True)
     except Exception as exc:  # noqa: BLE001 - handed to the parent
         conn.send((False, _picklable(exc)))
         return
@@ -90,9 +94,8 @@ def _serve_retargeter(conn, name: str, hand: str, obstacle_xml: str | None) -> N
             return
         if job is None:
             return
-        frame, args = job
         try:
-            result = (True, retargeter.push(frame, *args))
+            result = (True, retargeter.push(job))
         except Exception as exc:  # noqa: BLE001 - handed to the parent, which decides
             result = (False, _picklable(exc))
         conn.send(result)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, get_args
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from t2r_toolkit.config import StrictModel
 from t2r_toolkit.errors import UnknownNameError
@@ -138,17 +138,18 @@ class PPOConfig(StrictModel):
     save_interval: Annotated[int, Field(ge=1)] = 50
 
 
-Reference = Literal["contact", "hand"]
+Reference = Literal["kinematic:contact", "kinematic"]
 REFERENCES = get_args(Reference)
-"""`TeacherConfig.reference` values."""
+"""`TeacherConfig.reference` values: registered retargeter names (`t2r eval --retargeter`)."""
+_LEGACY_REFERENCES = {"contact": "kinematic:contact", "hand": "kinematic"}
+"""The names run folders written before the one retargeter registry used."""
 
 
 class TeacherConfig(StrictModel):
     preset: str = "paper"
-    reference: Reference = "contact"
-    """The kinematic reference the residual is added to: ``contact`` (object-aware: the fingertips the human holds
-    on the object are put on it, `t2r eval --retargeter kinematic:contact`) or ``hand`` (the hand motion alone,
-    ``kinematic``). Measured on synthetic pick (LEAP, 4 demonstrations, free replay): ``hand`` opens the human's
+    reference: Reference = "kinematic:contact"
+    """The kinematic reference the residual is added to: ``kinematic:contact`` (object-aware: the fingertips the
+    human holds on the object are put on it) or ``kinematic`` (the hand motion alone). Measured on synthetic pick (LEAP, 4 demonstrations, free replay): ``hand`` opens the human's
     pinch by the hand scale and completes 1 of 4 (F1 23 %); ``contact`` completes 3 of 4 (F1 55 %)."""
     env: EnvConfig = EnvConfig()
     reward: RewardConfig = RewardConfig()
@@ -158,6 +159,11 @@ class TeacherConfig(StrictModel):
     seed: int = 0
     device: str = "cpu"
     """Torch device of the policy update (the physics runs on the CPU threads either way)."""
+
+    @field_validator("reference", mode="before")
+    @classmethod
+    def _legacy_reference(cls, value):
+        return _LEGACY_REFERENCES.get(value, value)
 
     def runner_cfg(self) -> dict:
         """A fresh rsl-rl runner dict (the runner mutates the one it gets)."""

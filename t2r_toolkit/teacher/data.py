@@ -188,53 +188,46 @@ def demo_files(demos: str | Path | Sequence[str | Path]) -> list[Path]:
 
 
 def _object_of(demo, task) -> str:
-    name = demo.metadata.get("object")
-    return task.object_config(None if name is None else str(name))[0]
+    from t2r_toolkit.demo.metadata import DemoMetadata
+
+    return task.object_config(DemoMetadata.of(demo).object)[0]
 
 
 def reference_from_demo(path: str | Path, spec: HandSpec, *, rate_hz: float = 30.0, raw=None,
-                        reference: str = "contact", progress: Callable[[int, int], None] | None = None
+                        reference: str = "kinematic:contact", progress: Callable[[int, int], None] | None = None
                         ) -> DemoReference:
-    """The `DemoReference` of one demonstration file (``raw``: its `Demo`, when already read), built the way
-    `t2r eval` builds its reference (``reference``: ``contact`` or ``hand``, see `TeacherConfig.reference`)."""
-    from t2r_toolkit.demo.format import read_demo
-    from t2r_toolkit.eval.evaluate import demo_reference
-    from t2r_toolkit.sensors.robot_tactile import align_to_hand
-    from t2r_toolkit.sensors.touch import human_touch
+    """The `DemoReference` of one demonstration file (``raw``: its `Demo`, when already read), with the registered
+    retargeter ``reference`` (`TeacherConfig.reference`) run as `t2r eval` runs it."""
+    from t2r_toolkit.demo.format import DemoError
+    from t2r_toolkit.demo.prepare import prepare
+    from t2r_toolkit.retarget.offline import run_retargeter
+    from t2r_toolkit.retarget.registry import build_retargeter, retargeter_needs
+    from t2r_toolkit.sim.objects import scene_builder, task_object_geometry
 
     path = Path(path)
-    raw = read_demo(path) if raw is None else raw
-    for topic in ("/human/keypoints", "/human/wrist", "/object/pose", "/human/taxels"):
-        if topic not in raw or len(raw[topic]) < 2:
-            raise TeacherDataError(f"{path}: needs the stream {topic} to train a teacher")
-    side = raw["/human/keypoints"].meta.get("side", spec.side)
+    try:
+        demo = prepare(path if raw is None else raw, rate_hz, touch=True, purpose="to train a teacher")
+    except DemoError as exc:
+        raise TeacherDataError(str(exc)) from None
+    side = demo.raw["/human/keypoints"].meta.get("side", spec.side)
     if side != spec.side:
         raise TeacherDataError(f"{path}: recorded with the {side} hand, but {spec.name!r} is a {spec.side} hand")
-    recorded_for = raw.metadata.get("hand")
-    if recorded_for is not None and str(recorded_for) not in (spec.name, *spec.aliases):
-        raise TeacherDataError(f"{path}: recorded for hand {recorded_for!r}, not {spec.name!r}")
-    demo = raw.resample(rate_hz)
-    valid = np.ones(len(demo["/human/keypoints"].t), bool)
-    for topic in ("/human/keypoints", "/human/wrist", "/object/pose", "/human/taxels"):
-        if demo[topic].valid is not None:
-            valid &= demo[topic].valid
-    if valid.sum() < 2:
-        raise TeacherDataError(f"{path}: the streams do not overlap in time")
-    t = demo["/human/keypoints"].t[valid]
-    meta = raw.metadata
-    if "seed" not in meta:
+    meta = demo.meta
+    if meta.hand is not None and meta.hand not in (spec.name, *spec.aliases):
+        raise TeacherDataError(f"{path}: recorded for hand {meta.hand!r}, not {spec.name!r}")
+    if meta.seed is None:
         raise TeacherDataError(f"{path}: metadata lacks 'seed': the task scene cannot be rebuilt")
-    ref = demo_reference(spec, raw, demo, valid, reference=reference, progress=progress)
-    human = align_to_hand(human_touch(demo).contact[valid], spec)
-    return DemoReference(name=path.stem, t=t - t[0], q_ref=ref.q, q_base_ref=ref.q_base,
-                              object_pose=demo["/object/pose"].data[valid].astype(float),
-                              human_contact=np.asarray(human, bool), seed=int(meta["seed"]),
-                              randomize=bool(meta.get("randomize", True)), source=str(path),
-                              sha256=file_sha256(path) if path.is_file() else "")
+    needs = retargeter_needs(reference)
+    geometry = task_object_geometry(scene_builder(meta), meta.object or "object") if needs.object_geometry else None
+    ref = run_retargeter(build_retargeter(reference, spec, geometry=geometry), demo, progress=progress)
+    t = demo.t
+    return DemoReference(name=path.stem, t=t - t[0], q_ref=ref.q, q_base_ref=ref.q_base, object_pose=demo.object_pose,
+                         human_contact=demo.touch_on(spec), seed=meta.seed, randomize=meta.randomize,
+                         source=str(path), sha256=file_sha256(path) if path.is_file() else "")
 
 
 def teacher_data_from_demos(demos: str | Path | Sequence[str | Path], spec: HandSpec, *, task: str | None = None,
-                            object: str | None = None, rate_hz: float = 30.0, reference: str = "contact",
+                            object: str | None = None, rate_hz: float = 30.0, reference: str = "kinematic:contact",
                             progress: Callable[[str, int, int], None] | None = None) -> TeacherData:
     """`TeacherData` from demonstration files: all of one task and one object (``object=None``: the demos')."""
     from t2r_toolkit.demo.format import read_demo

@@ -1,4 +1,4 @@
-"""A teacher's rollouts for the distillation stage, and a teacher as a retargeter for `t2r eval`.
+"""A teacher's rollouts for the distillation stage.
 
     export_rollouts("runs/pick_cube", "pick_cube_rollouts.npz", count=10, action_noise=0.1)
 
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from t2r_toolkit.errors import T2RError
-from t2r_toolkit.teacher.policy import Rollout, Teacher
+from t2r_toolkit.teacher.policy import Teacher
 
 
 def export_rollouts(run: str | Path | Teacher, out: str | Path, *, count: int = 1, action_noise: float = 0.0,
@@ -64,41 +64,3 @@ def export_rollouts(run: str | Path | Teacher, out: str | Path, *, count: int = 
               "action_noise": action_noise, "seed": seed}
     np.savez_compressed(out, header=np.array(json.dumps(header)), **arrays)
     return out
-
-
-def teacher_reference(run: str | Path, raw, spec, *, t: np.ndarray, rate_hz: float):
-    """`t2r eval --retargeter teacher:RUN`: the teacher's closed-loop targets on demonstration ``raw`` (a `Demo`)
-    in free dynamics, as a `RetargetResult` on the frames ``t`` that `evaluate_demo` scores."""
-    from dataclasses import replace
-
-    from t2r_toolkit.retarget.offline import RetargetResult
-    from t2r_toolkit.tasks import get_task
-    from t2r_toolkit.teacher.data import file_sha256, reference_from_demo
-
-    run = Path(run)
-    teacher = Teacher.load(run.parent, run) if run.suffix == ".pt" else Teacher.load(run)  # RUN or RUN/model_<it>.pt
-    meta = raw.metadata
-    task = str(meta.get("task"))
-    obj = get_task(task).object_config(meta.get("object"))[0] if meta.get("task") else None
-    if (task, obj) != (teacher.data.task, teacher.data.object):
-        raise T2RError(f"{raw.path or 'demo'}: a {task}/{obj} demonstration, but teacher {run} is for "
-                       f"{teacher.data.task}/{teacher.data.object}")
-    if spec.name != teacher.spec.name:
-        raise T2RError(f"teacher {run} drives hand {teacher.spec.name!r}, not {spec.name!r}")
-    if abs(rate_hz - teacher.data.rate_hz) > 1e-9:
-        rate = teacher.data.rate_hz
-        raise T2RError(f"teacher {run} runs at {rate:g} Hz: evaluate it with --rate {rate:g}")
-    sha = file_sha256(raw.path) if raw.path is not None and Path(raw.path).is_file() else None
-    known = [d for d in teacher.data.demos if sha and d.sha256 == sha and d.frames == len(t)]
-    # a training demonstration: the very reference the teacher learned residuals on; otherwise retarget it now
-    ref = known[0] if known else reference_from_demo(raw.path or "demo", spec, rate_hz=rate_hz, raw=raw,
-                                                     reference=teacher.config.reference)
-    if ref.frames != len(t):
-        raise T2RError(f"{raw.path or 'demo'}: {ref.frames} reference frames against {len(t)} evaluated frames")
-    rollout: Rollout = teacher.rollouts(replace(teacher.data, demos=(ref,)))[0]
-    dof = spec.dof
-    T = len(t)
-    return RetargetResult(hand=spec.name, joints=tuple(spec.joints), t=np.asarray(t, float),
-                          q=rollout.q_target[:, :dof], base_pose=None, q_base=rollout.q_target[:, dof:],
-                          status=np.array(["ok"] * T), reasons=(None,) * T, error_m=np.full(T, np.nan),
-                          ms=rollout.policy_ms)

@@ -37,7 +37,7 @@ def test_teach_writes_a_run_that_names_its_inputs(run, demos):
     assert [i["path"] for i in manifest["inputs"]] == [str(demos / "pick_cube_0.mcap"), str(demos / "pick_cube_1.mcap")]
     assert all(len(i["sha256"]) == 64 for i in manifest["inputs"]) and manifest["inputs"][0]["frames"] == 44
     assert (run / "model_0.pt").is_file() and (run / "rewards.png").is_file()
-    assert manifest["settings"]["reference"] == "contact"  # the object-aware kinematic reference, by default
+    assert manifest["settings"]["reference"] == "kinematic:contact"  # the object-aware kinematic reference, by default
 
 
 def test_teach_refuses_an_existing_run_and_changed_settings_in_one_line(run, demos):
@@ -60,7 +60,7 @@ def test_eval_runs_the_teacher_in_free_dynamics(run, demos):
     assert ev.mode == "free" and ev.frames == kin.frames == 44 and ev.robot.shape == (44, 8)
     assert ev.object_error is not None and ev.completion is not None
     np.testing.assert_array_equal(ev.human, kin.human)  # the same preference, scored the same way
-    with pytest.raises(T2RError, match="a teacher is evaluated in free dynamics"):
+    with pytest.raises(T2RError, match="evaluated in free dynamics"):
         evaluate_demo(path, leap(), retargeter=f"teacher:{run}")
     with pytest.raises(T2RError, match="no teacher checkpoint for object|not a teacher run"):
         evaluate_demo(path, leap(), retargeter=f"teacher:{run.parent / 'nothing'}", mode="free")
