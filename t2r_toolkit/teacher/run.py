@@ -34,15 +34,33 @@ class RunError(T2RError):
     """A run folder that is missing, incomplete, or does not match what was asked."""
 
 
-def code_version() -> dict:
-    """The toolkit's version, its git commit (read-only queries) and a hash of the teacher's sources."""
+RESULT_CODE = ("teacher", "reference", "retarget", "sim", "tasks", "demo", "hands", "sensors", "geometry.py",
+               "types.py")
+"""The parts of the package whose code shapes a teacher's results: the references it learns residuals on, the
+simulation, the tasks and their scenes, the demonstrations and the glove's binarisation, the hand models."""
+
+
+def code_sha256(parts: tuple[str, ...] = RESULT_CODE) -> str:
+    """One hash of the sources (``.py`` and the data files they load: hand files, models, layouts) of ``parts``."""
     import t2r_toolkit
 
     root = Path(t2r_toolkit.__file__).resolve().parent
     h = hashlib.sha256()
-    for path in sorted((root / "teacher").glob("*.py")):
-        h.update(path.name.encode() + b"\0" + path.read_bytes())
-    out = {"t2r_toolkit": t2r_toolkit.__version__, "teacher_sha256": h.hexdigest()}
+    for part in parts:
+        files = [root / part] if (root / part).is_file() else sorted(
+            f for f in (root / part).rglob("*") if f.is_file() and f.suffix in (".py", ".toml", ".xml", ".urdf", ".json"))
+        for path in files:
+            h.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()
+
+
+def code_version() -> dict:
+    """The toolkit's version, its git commit (read-only queries) and a hash of the sources that shape the results
+    (`RESULT_CODE`)."""
+    import t2r_toolkit
+
+    root = Path(t2r_toolkit.__file__).resolve().parent
+    out = {"t2r_toolkit": t2r_toolkit.__version__, "code_sha256": code_sha256()}
     env = {**os.environ, "GIT_OPTIONAL_LOCKS": "0"}  # never touch the index
     try:
         commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -38,7 +39,7 @@ def test_training_fills_the_run_folder(trained):
     assert [i["name"] for i in manifest["inputs"]] == ["still", "push"]
     assert manifest["settings"]["preset"] == "tiny" and manifest["settings"]["reward"]["tactile"] == 1.0
     assert manifest["progress"]["iterations_done"] == 2 and manifest["progress"]["checkpoint"] == "model_1.pt"
-    assert {"t2r_toolkit", "teacher_sha256"} <= set(manifest["code"]) and "rsl_rl" in manifest["libraries"]
+    assert {"t2r_toolkit", "code_sha256"} <= set(manifest["code"]) and "rsl_rl" in manifest["libraries"]
     assert [it for it, _ in folder.checkpoints()] == [0, 1]
     state = json.loads(RunFolder.env_state_path(folder.latest_checkpoint()).read_text())
     assert state["iteration"] == 1 and len(state["curriculum"]["free_until"]) == 2
@@ -138,3 +139,25 @@ def test_a_new_teacher_starts_at_the_reference():
         start_at_reference(actor)
         after = actor(obs).abs().max().item()
     assert before > 0.05 and after <= 0.01 * before + 1e-6
+
+
+def test_the_code_hash_covers_the_code_that_shapes_a_teachers_results(tmp_path, monkeypatch):
+    """A change to the reference, the simulation or a task (not only teacher/*.py) changes the manifest's hash."""
+    import shutil
+
+    import t2r_toolkit
+    from t2r_toolkit.teacher import run
+
+    copy = tmp_path / "t2r_toolkit"
+    shutil.copytree(Path(t2r_toolkit.__file__).parent, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(t2r_toolkit, "__file__", str(copy / "__init__.py"))
+    before = run.code_sha256()
+    for part in ("reference/ik.py", "sim/handsim.py", "tasks/pick.py", "hands/leap/leap_right.toml"):
+        path = copy / part
+        original = path.read_bytes()
+        path.write_bytes(original + b"\n# changed\n")
+        assert run.code_sha256() != before, part
+        path.write_bytes(original)
+    assert run.code_sha256() == before
+    (copy / "collect" / "view.py").write_bytes(b"# the live view does not shape a teacher\n")
+    assert run.code_sha256() == before
