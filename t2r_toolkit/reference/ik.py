@@ -94,9 +94,7 @@ class KinematicReference(LevenbergMarquardt):
             if not tips:
                 raise T2RError(f"{spec.file.name}: keypoints: no fingertip correspondence (MANO 4, 8, 12, 16, 20) "
                                "for keypoints='tips'")
-            file = spec.file
-            spec = spec.model_copy(update={"keypoints": tips})
-            spec._file = file
+            spec = spec.model_copy(update={"keypoints": tips})  # keeps the file it was read from
         self.spec = spec
         """The hand file, with only the correspondences in use."""
         if not spec.keypoints:
