@@ -47,7 +47,8 @@ def t2r_tasks(register: Callable[..., None]) -> None:
 
 @hookspec
 def t2r_retargeters(register: Callable[..., None]) -> None:
-    """Register retargeters (human motion -> robot targets): ``register(name, factory)``."""
+    """Register retargeters (human motion -> robot targets): ``register(name, RetargeterType(build, needs, summary))``
+    (`t2r_toolkit.retarget.contract`); the name is what ``--retargeter`` takes everywhere."""
 
 
 @hookspec
