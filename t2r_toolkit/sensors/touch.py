@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from t2r_toolkit.demo.format import Demo
+from t2r_toolkit.demo.metadata import DemoMetadata
 from t2r_toolkit.errors import T2RError, UnknownNameError
 from t2r_toolkit.sensors.layout import TactileLayout, Thresholds, binarize, load_layout, recording_thresholds
 
@@ -36,10 +37,9 @@ class HumanTouch:
 
 def demo_layout(demo: Demo) -> TactileLayout:
     """The layout the metadata names: an attachment of that name, a file path, or a registered layout."""
-    name = demo.metadata.get("layout")
+    name = DemoMetadata.of(demo).layout
     if not name:
         raise T2RError(f"{demo.path or 'demo'}: no tactile layout named in the metadata ('layout')")
-    name = str(name)
     if name in demo.attachments:
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / Path(name).name
@@ -75,5 +75,5 @@ def human_touch(demo: Demo, topic: str = TAXELS) -> HumanTouch:
         raise T2RError(f"{demo.path or 'demo'}: no {topic} stream (the glove)")
     layout = demo_layout(demo)
     stream = demo[topic]
-    thresholds, source = demo_thresholds(layout, stream.data, demo.metadata.get("tactile_thresholds"))
+    thresholds, source = demo_thresholds(layout, stream.data, DemoMetadata.of(demo).tactile_thresholds)
     return HumanTouch(stream.t, binarize(layout, stream.data, thresholds), layout, thresholds, source)
