@@ -52,5 +52,11 @@ def t2r_retargeters(register: Callable[..., None]) -> None:
 
 
 @hookspec
+def t2r_robots(register: Callable[..., None]) -> None:
+    """Register real robots: ``register(scheme, factory)``; ``factory(target, hand_spec, **options)`` drives a hand
+    over ``scheme:...`` URIs (`t2r_toolkit.robot.base.Robot`)."""
+
+
+@hookspec
 def t2r_commands(app: Any) -> None:
     """Add CLI commands to the Typer app ``t2r`` (``app.command()(fn)`` or ``app.add_typer(sub, name=...)``)."""

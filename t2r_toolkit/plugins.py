@@ -34,6 +34,7 @@ BUILTIN_PLUGINS: dict[str, str] = {
     "builtin.sensors": "t2r_toolkit.sensors.builtin",
     "builtin.retargeters": "t2r_toolkit.retarget.builtin",
     "builtin.tasks": "t2r_toolkit.tasks.builtin",
+    "builtin.robots": "t2r_toolkit.robot.builtin",
 }
 
 T = TypeVar("T")
@@ -131,6 +132,7 @@ KINDS: dict[str, tuple[str, Callable[[Any], Any] | None]] = {
     "sensor_drivers": ("t2r_sensor_drivers", None),
     "tasks": ("t2r_tasks", None),
     "retargeters": ("t2r_retargeters", None),
+    "robots": ("t2r_robots", None),
 }
 
 

@@ -34,9 +34,10 @@ def _mount() -> None:
     app.command("retarget")(retarget.retarget)
     app.command("eval")(evaluation.eval_command)
     app.command("collect")(collect.collect)
-    from t2r_toolkit.cli import teach
+    from t2r_toolkit.cli import robots, teach
 
     app.command("teach")(teach.teach)
+    robots.mount(app)
 
 
 @app.callback()
