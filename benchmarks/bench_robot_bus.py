@@ -38,7 +38,7 @@ BAUD = 4_000_000
 def stats_ms(seconds: list[float]) -> dict:
     ms = 1e3 * np.asarray(seconds)
     return {"median": float(np.median(ms)), "p95": float(np.percentile(ms, 95)), "max": float(ms.max()),
-            "n": int(len(ms))}
+            "n": len(ms)}
 
 
 def wire_ms(motors: int) -> float:
@@ -104,9 +104,11 @@ def main() -> None:
     RESULTS.write_text(json.dumps(results, indent=2) + "\n")
     for name, case in results["cases"].items():
         f, c = case["free"], case["controller"]
+        bus = c["bus_ms"]
         print(f"{name}: free cycles median {f['median']:.2f} ms p95 {f['p95']:.2f} ms (max {f['max_rate_hz']:.0f} Hz); "
-              f"controller {c['rate_hz']:.1f} Hz, bus median {c['bus_ms']['median']:.2f} ms p95 {c['bus_ms']['p95']:.2f} ms")
-    print(f"wire time of one cycle at 4 Mbaud: {results['wire_ms_at_4mbaud']:.2f} ms; load {results['machine']['load_1min']:.1f}")
+              f"controller {c['rate_hz']:.1f} Hz, bus median {bus['median']:.2f} ms p95 {bus['p95']:.2f} ms")
+    print(f"wire time of one cycle at 4 Mbaud: {results['wire_ms_at_4mbaud']:.2f} ms; "
+          f"load {results['machine']['load_1min']:.1f}")
 
 
 if __name__ == "__main__":

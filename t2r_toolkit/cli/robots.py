@@ -76,7 +76,8 @@ def probe(
     if as_json:
         emit_json({"uri": uri, "hand": spec.name, "motors": rows, "error": missing})
     elif rows:
-        typer.echo(table(["ID", "JOINT", "MODEL", "FW", "MODE", "TORQUE", "TICKS", "ANGLE rad", "mA", "V", "°C", "HW ERR"],
+        headers = ["ID", "JOINT", "MODEL", "FW", "MODE", "TORQUE", "TICKS", "ANGLE rad", "mA", "V", "°C", "HW ERR"]
+        typer.echo(table(headers,
                          [(r["id"], r["joint"], _cell(r["model"]), _cell(r.get("firmware")), _cell(r.get("mode")),
                            _cell(r.get("torque")), _cell(r.get("position")), _cell(r.get("angle_rad"), "{:+.3f}"),
                            _cell(r.get("current_ma")), _cell(r.get("voltage_v"), "{:.1f}"),
@@ -112,13 +113,14 @@ def emulate(
     hand: Annotated[str, typer.Argument(help="The hand whose bus to emulate, e.g. leap.")],
     silent: Annotated[list[str] | None, typer.Option("--silent", help="ID[@S]: motor ID stops answering (S s after "
                                               "start). Repeatable.")] = None,
-    corrupt: Annotated[list[str] | None, typer.Option("--corrupt", help="ID[@S]: motor ID's status packets get a wrong CRC. "
-                                               "Repeatable.")] = None,
+    corrupt: Annotated[list[str] | None, typer.Option("--corrupt", help="ID[@S]: motor ID's status packets get a "
+                                                      "wrong CRC. Repeatable.")] = None,
     overcurrent: Annotated[list[str] | None, typer.Option("--overcurrent", help="ID[@S]: motor ID reports twice its "
                                                    "current limit. Repeatable.")] = None,
     block: Annotated[list[str] | None, typer.Option("--block", help="ID:RAD: an obstacle stops motor ID's joint at RAD "
                                              "(it cannot flex further). Repeatable.")] = None,
-    tau: Annotated[float, typer.Option("--tau", min=0.001, help="Motor time constant in seconds (first-order lag).")] = 0.05,
+    tau: Annotated[float, typer.Option("--tau", min=0.001, help="Motor time constant in seconds (first-order lag).")]
+    = 0.05,
     log_file: Annotated[Path | None, typer.Option("--log", help="Append every accepted write as a JSON line.")]
     = None,
 ) -> None:
@@ -178,7 +180,8 @@ def replay(
                                             "kinematic:contact, a plugin's).")] = "kinematic",
     speed: Annotated[float, typer.Option("--speed", min=0.01, max=4.0, help="Playback speed (0.5: half speed).")]
     = 1.0,
-    start: Annotated[float, typer.Option("--start", min=0.0, help="Skip this many seconds of the demonstration.")] = 0.0,
+    start: Annotated[float, typer.Option("--start", min=0.0, help="Skip this many seconds of the demonstration.")]
+    = 0.0,
     duration: Annotated[float | None, typer.Option("--duration", min=0.0, help="Play at most this many seconds.")]
     = None,
     tactile: Annotated[list[str] | None, typer.Option("--tactile", help="A robot tactile source to record, e.g. "
@@ -264,11 +267,12 @@ def _report(plan, result, recording, bus_s, controller, off, path) -> None:
     from t2r_toolkit.robot.replay import tracking_error
 
     typer.echo(f"approach: {result.approach_s:.2f} s from the present pose; played {plan.duration:.2f} s in "
-               f"{result.played_s:.2f} s, {controller.cycles} bus cycles ({controller.bus_errors} failed, velocity clamp "
-               f"active in {controller.clamped_cycles})")
+               f"{result.played_s:.2f} s, {controller.cycles} bus cycles ({controller.bus_errors} failed, velocity "
+               f"clamp active in {controller.clamped_cycles})")
     if bus_s:
         ms = 1e3 * np.asarray(bus_s)
-        typer.echo(f"bus time per cycle (read + write): median {np.median(ms):.2f} ms, p95 {np.percentile(ms, 95):.2f} ms")
+        typer.echo(f"bus time per cycle (read + write): median {np.median(ms):.2f} ms, "
+                   f"p95 {np.percentile(ms, 95):.2f} ms")
     if recording is not None:
         tr = tracking_error(plan, recording.cycles)
         typer.echo(f"tracking error (measured - planned, {tr.cycles} cycles): median {_deg(tr.median)}, "

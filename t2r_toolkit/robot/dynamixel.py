@@ -29,6 +29,11 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 PIP_HINT = "pip install dynamixel-sdk"
+PROBE_FIELDS = (("firmware", p.FIRMWARE_VERSION), ("mode", p.OPERATING_MODE), ("torque", p.TORQUE_ENABLE),
+                ("position", p.PRESENT_POSITION), ("current_ma", p.PRESENT_CURRENT),
+                ("voltage_v", p.PRESENT_INPUT_VOLTAGE), ("temperature_c", p.PRESENT_TEMPERATURE),
+                ("hardware_error", p.HARDWARE_ERROR_STATUS))
+"""What ``t2r robots probe`` reads from each motor (one read each)."""
 
 
 def sdk() -> Any:
@@ -248,10 +253,7 @@ class DynamixelRobot(Robot):
             model = self._ping(motor_id)
             row: dict[str, Any] = {"id": motor_id, "joint": joint, "model": model}
             if model is not None:
-                for name, field in (("firmware", p.FIRMWARE_VERSION), ("mode", p.OPERATING_MODE),
-                                    ("torque", p.TORQUE_ENABLE), ("position", p.PRESENT_POSITION),
-                                    ("current_ma", p.PRESENT_CURRENT), ("voltage_v", p.PRESENT_INPUT_VOLTAGE),
-                                    ("temperature_c", p.PRESENT_TEMPERATURE), ("hardware_error", p.HARDWARE_ERROR_STATUS)):
+                for name, field in PROBE_FIELDS:
                     row[name] = self._read_one(motor_id, field)
                 if row["voltage_v"] is not None:
                     row["voltage_v"] /= 10.0

@@ -52,9 +52,10 @@ class DemoClock:
 class ReplayRecording:
     """Writes a replay's robot streams on the demonstration's clock; safe to call from several threads.
 
-    Nothing is written during the approach (it has no demonstration time). Topics: ``/robot/joints`` (+ ``joint_velocity``, ``joint_effort`` = motor current [A]) from the bus,
+    Topics: ``/robot/joints`` (+ ``joint_velocity``, ``joint_effort`` = motor current [A]) from the bus,
     ``/robot/goals`` (what went on the wire, after the safety rules), ``/robot/targets`` (the plan's target), and
-    each tactile driver's ``/robot/tactile[/N]`` with its URI as the channel's ``source``.
+    each tactile driver's ``/robot/tactile[/N]`` with its URI as the channel's ``source``. Nothing is written during
+    the approach: it has no demonstration time.
     """
 
     def __init__(self, writer: DemoWriter, clock: DemoClock, robot_uri: str):
@@ -149,7 +150,7 @@ def replay_path(demo_path: str | Path) -> Path:
 
 def with_replay(demo: Demo | str | Path, replay: Demo | str | Path) -> Demo:
     """``demo`` with the robot streams (``/robot/...``) of its replay recording added, and the replay's metadata
-    under ``replay``: the input `t2r_toolkit.evaluate.evaluate_demo` scores tactile fidelity on."""
+    under ``replay``: the input `t2r_toolkit.eval.evaluate.evaluate_demo` scores tactile fidelity on."""
     from t2r_toolkit.demo import read_demo
 
     demo = demo if hasattr(demo, "streams") else read_demo(demo)

@@ -6,7 +6,7 @@
     tracking_error(plan, recording.cycles)                             # measured - planned [rad]
 
 `plan_replay` gets the targets from the retargeter registry: the kinematic references through the offline runner
-(`t2r_toolkit.retarget.retarget_demo`), any other registered retargeter by pushing the demonstration's hand
+(`t2r_toolkit.retarget.offline.retarget_demo`), any other registered retargeter by pushing the demonstration's hand
 frames through it. `play` approaches the first target slowly, then commands the target of the demonstration time
 ``t_demo = t_first + speed * (wall - wall_start)`` every control cycle. The recording of what the robot did is
 `t2r_toolkit.robot.recording`.
@@ -65,16 +65,17 @@ def plan_replay(demo: Demo, spec: HandSpec, retargeter: str = "kinematic", *, st
                 duration_s: float | None = None, progress: Callable[[int, int], None] | None = None) -> ReplayPlan:
     """The retargeted trajectory of ``demo`` on ``spec``, cut to [start_s, start_s + duration_s] of its span."""
     from t2r_toolkit.plugins import get_plugins
-    from t2r_toolkit.retarget import KinematicRetargeter, contact_retargeter, retarget_demo
+    from t2r_toolkit.retarget.kinematic import KinematicRetargeter, contact_retargeter
+    from t2r_toolkit.retarget.offline import retarget_demo
 
     factory = get_plugins()["retargeters"].get(retargeter)
     obstacle = None
     if getattr(factory, "needs_object", False):
-        from t2r_toolkit.evaluate import task_object
+        from t2r_toolkit.eval.evaluate import task_object
 
         obstacle = task_object(demo)
     if factory is KinematicRetargeter or factory is contact_retargeter:
-        from t2r_toolkit.reference import OBJECT_AWARE
+        from t2r_toolkit.reference.options import OBJECT_AWARE
 
         options = OBJECT_AWARE if factory is contact_retargeter else None
         result = retarget_demo(demo, spec, options, obstacle=obstacle, progress=progress)

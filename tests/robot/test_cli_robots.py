@@ -8,9 +8,9 @@ import signal
 import subprocess
 import sys
 
-from t2r_toolkit.robot.base import open_robot
-
 from conftest import run_t2r
+
+from t2r_toolkit.robot.base import open_robot
 
 
 def test_list_shows_the_driver_and_the_hands_with_a_robot():
@@ -32,8 +32,8 @@ def test_probe_reads_every_motor_and_names_a_missing_one(bus):
     result = run_t2r("robots", "probe", f"dynamixel:{bus.address}", "--hand", "leap")
     assert result.code == 0, result.err
     lines = result.out.splitlines()
-    assert lines[0].split() == ["ID", "JOINT", "MODEL", "FW", "MODE", "TORQUE", "TICKS", "ANGLE", "rad", "mA", "V", "°C",
-                                "HW", "ERR"]
+    assert lines[0].split() == ["ID", "JOINT", "MODEL", "FW", "MODE", "TORQUE", "TICKS", "ANGLE", "rad", "mA", "V",
+                                "°C", "HW", "ERR"]
     assert lines[1].split() == ["0", "0", "1240", "52", "3", "0", "2048", "+0.000", "0", "12.0", "31", "0"]
     assert len(lines) == 18 and lines[-1] == f"16/16 motors answered on dynamixel:{bus.address}"
     assert bus.writes == []  # a probe writes nothing
@@ -72,8 +72,8 @@ def _cli(capsys, *args: str) -> tuple[int, str]:
 
 def test_bad_inputs_are_one_line_errors(tmp_path, capsys):
     assert _cli(capsys, "robots", "emulate", "leap", "--block", "20:0.5") == (
-        2, "error: --block '20:0.5': expected ID:RAD with ID one of [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, "
-           "15], e.g. 5:0.8")
+        2, ("error: --block '20:0.5': expected ID:RAD with ID one of [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, "
+            "14, 15], e.g. 5:0.8"))
     assert _cli(capsys, "robots", "emulate", "leap", "--corrupt", "x@1") == (
         2, "error: --corrupt: fault 'x@1': expected ID or ID@SECONDS, e.g. 5 or 5@2.0")
     demo = tmp_path / "missing.mcap"

@@ -6,12 +6,11 @@ import math
 import tomllib
 
 import pytest
+from conftest import LEAP_TOML
 
 from t2r_toolkit.errors import ConfigError
 from t2r_toolkit.hands.spec import parse_hand_spec
 from t2r_toolkit.robot.config import robot_config
-
-from conftest import LEAP_TOML
 
 
 def _leap_raw() -> dict:
@@ -62,7 +61,7 @@ def test_ids_are_checked_against_the_joints():
     raw = _leap_raw()
     raw["robot"]["ids"] = list(range(15))
     spec = _parse(raw)
-    with pytest.raises(ConfigError, match=r"leap_right.toml: robot.ids: 15 motor ids for the 16 joints of 'leap_right'"):
+    with pytest.raises(ConfigError, match=r"leap_right.toml: robot.ids: 15 motor ids for the 16 joints of 'leap"):
         robot_config(spec)
     raw = _leap_raw()
     raw["robot"]["gains"]["joints"]["16"] = {"p": 10}

@@ -5,8 +5,15 @@ from __future__ import annotations
 import time
 
 import pytest
-from dynamixel_sdk import (COMM_RX_CORRUPT, COMM_RX_TIMEOUT, COMM_SUCCESS, GroupSyncRead, GroupSyncWrite,
-                           PacketHandler, PortHandler)
+from dynamixel_sdk import (
+    COMM_RX_CORRUPT,
+    COMM_RX_TIMEOUT,
+    COMM_SUCCESS,
+    GroupSyncRead,
+    GroupSyncWrite,
+    PacketHandler,
+    PortHandler,
+)
 
 from t2r_toolkit.robot import protocol as p
 from t2r_toolkit.robot.emulator import DynamixelBusEmulator, parse_fault

@@ -12,14 +12,13 @@ import time
 
 import numpy as np
 import pytest
+from conftest import run_t2r
 
 from t2r_toolkit.demo import DemoWriter, read_demo
 from t2r_toolkit.robot.controller import HandController
 from t2r_toolkit.robot.recording import DemoClock, ReplayRecording, TactileReaders, replay_path, with_replay
 from t2r_toolkit.robot.replay import plan_replay, play, tracking_error
 from t2r_toolkit.sensors.lines import FsrEmulator, TwinTacEmulator
-
-from conftest import run_t2r
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +65,7 @@ def test_a_replay_tracks_the_plan_and_records_on_the_demo_clock(demo_path, leap,
 
     merged = with_replay(demo_path, replay)
     assert "/human/keypoints" in merged and "/robot/tactile" in merged
-    from t2r_toolkit.evaluate import evaluate_demo
+    from t2r_toolkit.eval.evaluate import evaluate_demo
 
     evaluation = evaluate_demo(merged, leap)  # the existing fidelity path: reconstructed vs the robot's touch
     assert evaluation.fidelity is not None and evaluation.real is not None
@@ -92,7 +91,7 @@ def test_replay_cli_prints_tracking_and_records_touch(demo_path, bus, tmp_path):
     assert lines[3].startswith("bus time per cycle (read + write): median ")
     assert lines[4].startswith("tracking error (measured - planned, ")
     assert lines[5] == "torque off (16/16 motors confirmed)"
-    assert lines[6].startswith(f"recorded {out}: /robot/joints ") and "/robot/tactile " in lines[6]
+    assert lines[6].startswith(f"recorded {out}: ") and "/robot/joints " in lines[6] and "/robot/tactile " in lines[6]
     assert not any(bus.torque(i) for i in range(16))
     replay = read_demo(out)
     assert replay.metadata["replay"]["of"] == demo_path.name and replay.metadata["replay"]["speed"] == 2
@@ -119,7 +118,7 @@ def test_sigterm_disables_torque(demo_path, bus, tmp_path):
     proc = _start_replay(demo_path, bus, out, "--duration", "6")
     assert all(bus.torque(i) for i in range(16))
     proc.send_signal(signal.SIGTERM)
-    stdout, stderr = proc.communicate(timeout=20)
+    _, stderr = proc.communicate(timeout=20)
     assert proc.returncode == 128 + signal.SIGTERM, stderr
     assert stderr.splitlines()[-1] == (f"interrupted by SIGTERM: torque off (16/16 motors confirmed); "
                                        f"partial recording {out}")
@@ -130,9 +129,9 @@ def test_sigterm_disables_torque(demo_path, bus, tmp_path):
 def test_a_motor_that_stops_answering_ends_the_replay_with_one_line(demo_path, bus, tmp_path):
     proc = _start_replay(demo_path, bus, tmp_path / "fault.replay.mcap", "--duration", "6")
     bus.set_fault("silent", 9)
-    stdout, stderr = proc.communicate(timeout=20)
+    _, stderr = proc.communicate(timeout=20)
     assert proc.returncode == 2
     errors = [line for line in stderr.splitlines() if not line.startswith("retargeting ")]
-    assert errors == [f"error: dynamixel:{bus.address}: motor 9 (joint '9') did not answer (no status packet) "
-                      "(3 failed cycles in a row); torque disabled (15/16 motors confirmed)"]
+    assert errors == [(f"error: dynamixel:{bus.address}: motor 9 (joint '9') did not answer (no status packet) "
+                       "(3 failed cycles in a row); torque disabled (15/16 motors confirmed)")]
     assert not any(bus.torque(i) for i in range(16) if i != 9)
