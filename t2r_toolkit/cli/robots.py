@@ -234,8 +234,9 @@ def replay(
         with stop_on_signals():
             try:
                 with controller:
-                    cfg = controller.robot.spec.robot
-                    typer.echo(f"{spec.name} on {robot}: {spec.dof} motors answered, torque on "
+                    cfg = spec.robot
+                    state = "dry run: torque stays off" if dry_run else "torque on"
+                    typer.echo(f"{spec.name} on {robot}: {spec.dof} motors answered, {state} "
                                f"({cfg.operating_mode}, current limit {cfg.current_limit_ma:g} mA, "
                                f"control {cfg.safety.control_hz:g} Hz)")
                     if tactile and not dry_run:
@@ -255,6 +256,8 @@ def replay(
     if recording is not None:
         bus_s = recording.bus_s
     off = f"torque off ({controller.confirmed_off}/{spec.dof} motors confirmed)"
+    if dry_run:
+        off = f"dry run: nothing was written to the bus ({target.writes} goals printed)"
     if interrupted is not None:
         typer.echo(f"{interrupted}: {off}" + (f"; partial recording {recording_path}" if writer else ""), err=True)
         raise typer.Exit(interrupted.exit_code)
