@@ -47,13 +47,15 @@ def collect(
     port: Annotated[int, typer.Option(help="Viewer port (0: a free one).")] = 8080,
     json_out: Annotated[bool, typer.Option("--json", help="Print the episode summaries as JSON on stdout.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress on stderr.")] = False,
+    robot: Annotated[str | None, typer.Option("--robot", help="Mirror the first hand on this real robot, e.g. "
+                                              "dynamixel:/dev/ttyUSB0 (docs/real-robot.md).")] = None,
 ) -> None:
     """Collect demonstrations with live robot-touch feedback (Ctrl-C finishes the open episode)."""
     auto = no_viewer or duration is not None
     options = CollectOptions(hands=tuple(hand or ("leap",)), sources=tuple(source or (DEFAULT_SOURCE,)),
                              retargeter=retargeter, task=task, object=object_name, seed=seed, layout=layout, out=out,
                              episodes=episodes if episodes is not None else (1 if no_viewer else None),
-                             duration=duration, auto_start=auto, rate_hz=rate)
+                             duration=duration, auto_start=auto, rate_hz=rate, robot=robot)
     server = None
     factory = None
     if not no_viewer:
@@ -87,7 +89,8 @@ def collect(
 
     previous = {}
     if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        # with a real robot a hang-up (a closed terminal) must end in torque off too
+        for sig in (signal.SIGINT, signal.SIGTERM) + ((signal.SIGHUP,) if robot else ()):
             previous[sig] = signal.signal(sig, on_signal)
     progress = None if quiet else _Progress(collector)
     try:

@@ -135,6 +135,11 @@ class Collector:
             self.hands = [HandSim(label, spec, r, self.scene["build"])
                           for label, spec, r in zip(_labels([s.name for s in specs]), specs, retargeters)]
             self.touch = self._touch()
+            self.mirror = None
+            if opt.robot is not None:  # the real hand follows the first hand's targets
+                from t2r_toolkit.robot.mirror import RobotMirror
+
+                self.mirror = RobotMirror(opt.robot, specs[0])
         except BaseException:
             for s in self.sources:
                 s.driver.close()
@@ -284,6 +289,9 @@ class Collector:
         gc.collect()
         gc.freeze()
         try:
+            if self.mirror is not None:  # last, so that its watchdog sees the first tick's command in time
+                self.mirror.start()
+                start = ended = time.monotonic()
             while not self._stop.is_set():
                 now = time.monotonic()
                 wait = start + k * self.period - now
@@ -319,6 +327,8 @@ class Collector:
             s.request_stop()
         for h in self.hands:
             h.close()
+        if self.mirror is not None:
+            self.mirror.close()
         if self._viewer is not None:
             self._viewer.stop()
         for s in self.sources:
@@ -353,6 +363,8 @@ class Collector:
         deadline = t1 + self.retarget_budget
         for h in self.hands:
             h.take(deadline)
+        if self.mirror is not None:
+            self.mirror.update(self.hands[0].target)
         t2 = time.perf_counter()
         # sim: a new episode resets every hand onto this tick's targets, so that the file replays exactly
         ep = self._episode

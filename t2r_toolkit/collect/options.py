@@ -61,6 +61,8 @@ class CollectOptions:
     """Each hand's retargeter in a process of its own (`RemoteRetargeter`); None: when there are several hands.
     In one process the hands' IK threads and the tick's simulation share one GIL: with three hands that took the
     tick's compute p95 to 16.5 ms at 6 ms of CPU."""
+    robot: str | None = None
+    """Mirror the first hand's targets on this real robot (``dynamixel:/dev/ttyUSB0``, `t2r_toolkit.robot.mirror`)."""
     switch_interval_s: float | None = 0.0005
     """Python's thread switch interval while the loop runs (default 5 ms): MuJoCo releases the GIL in every
     physics step, and taking it back from the viewer thread may otherwise cost up to 5 ms per step. None keeps it."""

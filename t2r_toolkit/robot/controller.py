@@ -9,8 +9,9 @@
 
 Each cycle reads the state (`Robot.read`), checks the current, picks the goal and writes it:
 - no target yet: hold the pose found at start;
-- the first target is approached at ``approach_velocity`` until reached, then tracked at ``max_velocity``
-  (both per-cycle clamps, `SafetyFilter`), always inside the joint limits;
+- the approach: the offset between the start pose and the first target is removed at ``approach_velocity``
+  while the goal follows the target's own motion; then the target is tracked. Every goal moves at most
+  ``max_velocity`` per cycle (`SafetyFilter`) and stays inside the joint limits;
 - the watchdog: no `command` for ``hold_after_s``: hold the last goal; for ``torque_off_after_s``: torque off;
 - ``max_bus_errors`` failed cycles in a row, a current past the limit, or any error in the thread: torque off.
 A stop leaves `fault` set (one line); the next `command` raises it as a `RobotError`.
@@ -85,6 +86,8 @@ class HandController:
         self._target: np.ndarray | None = None
         self._commanded_at = math.nan
         self._goal: np.ndarray | None = None
+        self._offset: np.ndarray | None = None
+        """(dof,) [rad] during the approach: what is left of the start pose's offset from the first target."""
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._started = math.nan
@@ -233,11 +236,19 @@ class HandController:
             return self._goal, None, "start"
         if age > self.safety.hold_after_s:
             return self._goal, target, "hold"
-        approach = not self.approached.is_set()
-        goal = self.filter(self._goal, target, approach=approach)
-        if approach and float(np.max(np.abs(goal - self.limits.clip(target)))) <= REACHED_RAD:
+        if self.approached.is_set():
+            return self.filter(self._goal, target), target, "track"
+        # the approach: the offset between the start pose and the first target shrinks at approach_velocity while
+        # the goal follows the target's own motion, so that it ends even when the target keeps moving (live)
+        clipped = self.limits.clip(target)
+        if self._offset is None:
+            self._offset = self._goal - clipped
+        step = self.filter.approach_step
+        self._offset = self._offset - np.clip(self._offset, -step, step)
+        goal = self.filter(self._goal, clipped + self._offset)
+        if not np.any(self._offset) and float(np.max(np.abs(goal - clipped))) <= REACHED_RAD:
             self.approached.set()
-        return goal, target, "approach" if approach else "track"
+        return goal, target, "approach"
 
     def _safe_stop(self, reason: str) -> None:
         """Torque off from the bus thread and leave ``fault`` = the reason (one line)."""

@@ -2,7 +2,7 @@
 
     limits = JointLimits.from_hand(spec)                     # the model's joint ranges, in joint order
     step = SafetyFilter(limits, config.safety)
-    goal = step(previous_goal, target, approach=False)       # inside the limits, at most max_velocity / control_hz away
+    goal = step(previous_goal, target)       # inside the limits, at most max_velocity / control_hz away
 
 Limits are the hand model's joint ranges (the MJCF/URDF the hand file names) shrunk by ``safety.joint_margin``:
 in current-based position mode the motors apply no position limit of their own, so this clip is the only one.
@@ -76,10 +76,10 @@ class SafetyFilter:
         self.max_step = safety.max_velocity / safety.control_hz
         """[rad] per cycle, tracking."""
         self.approach_step = min(safety.approach_velocity, safety.max_velocity) / safety.control_hz
-        """[rad] per cycle, approaching the first target."""
+        """[rad] per cycle by which the controller's approach removes the start pose's offset."""
 
-    def __call__(self, previous: np.ndarray, target: np.ndarray, *, approach: bool = False) -> np.ndarray:
-        step = self.approach_step if approach else self.max_step
+    def __call__(self, previous: np.ndarray, target: np.ndarray) -> np.ndarray:
+        step = self.max_step
         goal = self.limits.clip(target)
         goal = np.clip(goal, previous - step, previous + step)
         return self.limits.clip(goal)  # the previous goal is inside, so this only guards against rounding
