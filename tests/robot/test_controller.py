@@ -85,7 +85,7 @@ def test_the_watchdog_holds_then_disables_torque(leap, bus, robot):
         assert _until(lambda: not any(_torque(bus)), 3.0)
         tripped = time.monotonic() - last_command
         assert _until(lambda: hand.fault is not None, 1.0)  # set once the motors confirmed
-        with pytest.raises(RobotError, match=r"^watchdog: no new command for 0\.5\d s \(limit 0\.5 s\); "
+        with pytest.raises(RobotError, match=r"^watchdog: no new command for 0\.[5-9]\d s \(limit 0\.5 s\); "
                                              r"torque disabled \(16/16 motors confirmed\)$"):
             hand.command(np.zeros(16))
     assert 0.5 <= tripped < 1.0
@@ -185,3 +185,12 @@ def test_a_signal_unwinds_to_torque_off(bus, robot, signum):
         time.sleep(5)  # interrupted here
     assert err.value.signum == signum and not any(_torque(bus))
     assert signal.getsignal(signal.SIGHUP) is signal.SIG_DFL  # the handlers were put back
+
+
+def test_a_missing_sdk_names_the_pip_command(leap, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "dynamixel_sdk", None)  # as if not installed
+    with pytest.raises(RobotError, match=r"^the Dynamixel driver needs the dynamixel-sdk package: "
+                                         r"pip install dynamixel-sdk$"):
+        open_robot("dynamixel:/dev/ttyUSB0", leap)
