@@ -5,9 +5,8 @@
         result = play(plan, hand, speed=0.5, clock=clock)
     tracking_error(plan, recording.cycles)                             # measured - planned [rad]
 
-`plan_replay` gets the targets from the retargeter registry: the kinematic references through the offline runner
-(`t2r_toolkit.retarget.offline.retarget_demo`), any other registered retargeter by pushing the demonstration's hand
-frames through it. `play` approaches the first target slowly, then commands the target of the demonstration time
+`plan_replay` gets the targets from the retargeter registry (`t2r_toolkit.retarget.registry`) and the offline
+runner (`t2r_toolkit.retarget.offline.run_retargeter`) on the prepared demonstration, as ``t2r eval`` does. `play` approaches the first target slowly, then commands the target of the demonstration time
 ``t_demo = t_first + speed * (wall - wall_start)`` every control cycle. The recording of what the robot did is
 `t2r_toolkit.robot.recording`.
 """
@@ -24,7 +23,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from t2r_toolkit.errors import T2RError
-from t2r_toolkit.types import HandMotionFrame
 
 if TYPE_CHECKING:
     from t2r_toolkit.demo import Demo
@@ -33,6 +31,9 @@ if TYPE_CHECKING:
     from t2r_toolkit.robot.recording import DemoClock
 
 log = logging.getLogger(__name__)
+
+DEFAULT_RATE_HZ = 90.0
+"""[Hz] the rate a demonstration is prepared at when its hand motion's own rate is unknown (MANUS's)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,26 +63,27 @@ class ReplayPlan:
 
 
 def plan_replay(demo: Demo, spec: HandSpec, retargeter: str = "kinematic", *, start_s: float = 0.0,
-                duration_s: float | None = None, progress: Callable[[int, int], None] | None = None) -> ReplayPlan:
-    """The retargeted trajectory of ``demo`` on ``spec``, cut to [start_s, start_s + duration_s] of its span."""
-    from t2r_toolkit.plugins import get_plugins
-    from t2r_toolkit.retarget.kinematic import KinematicRetargeter, contact_retargeter
-    from t2r_toolkit.retarget.offline import retarget_demo
+                duration_s: float | None = None, rate_hz: float | None = None,
+                progress: Callable[[int, int], None] | None = None) -> ReplayPlan:
+    """The trajectory of ``demo`` on ``spec`` by the registered retargeter ``retargeter``, cut to
+    [start_s, start_s + duration_s] of its span; the demonstration is prepared at ``rate_hz`` (default: its hand
+    motion's own rate)."""
+    from t2r_toolkit.demo.prepare import prepare
+    from t2r_toolkit.retarget.offline import run_retargeter
+    from t2r_toolkit.retarget.registry import build_retargeter, retargeter_needs
 
-    factory = get_plugins()["retargeters"].get(retargeter)
-    obstacle = None
-    if getattr(factory, "needs_object", False):
-        from t2r_toolkit.eval.evaluate import task_object
+    needs = retargeter_needs(retargeter)
+    if rate_hz is None:
+        rate_hz = demo.rate("/human/keypoints") if "/human/keypoints" in demo else math.nan
+        rate_hz = rate_hz if math.isfinite(rate_hz) else DEFAULT_RATE_HZ
+    prepared = prepare(demo, rate_hz, touch=needs.human_touch, purpose="to replay")
+    geometry = None
+    if needs.object_geometry:
+        from t2r_toolkit.sim.objects import scene_builder, task_object_geometry
 
-        obstacle = task_object(demo)
-    if factory is KinematicRetargeter or factory is contact_retargeter:
-        from t2r_toolkit.reference.options import OBJECT_AWARE
-
-        options = OBJECT_AWARE if factory is contact_retargeter else None
-        result = retarget_demo(demo, spec, options, obstacle=obstacle, progress=progress)
-        t, q = result.t, result.q
-    else:
-        t, q = _push_all(demo, factory(spec) if obstacle is None else factory(spec, obstacle=obstacle), obstacle)
+        geometry = task_object_geometry(scene_builder(prepared.meta), prepared.meta.object or "object")
+    result = run_retargeter(build_retargeter(retargeter, spec, geometry=geometry), prepared, progress=progress)
+    t, q = np.asarray(result.t, float), np.asarray(result.q, float)
     if len(t) < 2:
         raise T2RError(f"{demo.path or 'demo'}: fewer than two retargeted frames to replay")
     t0 = float(t[0]) + start_s
@@ -91,22 +93,6 @@ def plan_replay(demo: Demo, spec: HandSpec, retargeter: str = "kinematic", *, st
         raise T2RError(f"{demo.path or 'demo'}: --start {start_s:g} s / --duration {duration_s} s leaves fewer than "
                        f"two frames of its {float(t[-1] - t[0]):.2f} s")
     return ReplayPlan(t[keep].copy(), q[keep].copy(), spec.name, retargeter, str(demo.path or "demo"))
-
-
-def _push_all(demo: Demo, retargeter: Any, obstacle: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Any registered retargeter, frame by frame over the demonstration resampled at its keypoint rate."""
-    rate = demo.rate("/human/keypoints")
-    grid = demo.resample(rate if math.isfinite(rate) else 30.0)
-    kp, wrist = grid["/human/keypoints"], grid["/human/wrist"]
-    objects = grid["/object/pose"].data if obstacle is not None and "/object/pose" in grid else None
-    t, q = [], []
-    for k in range(len(kp.t)):
-        frame = HandMotionFrame(t_device=math.nan, t_host=float(kp.t[k]), wrist=wrist.data[k].astype(float),
-                                keypoints=kp.data[k].astype(float), side=retargeter.spec.side)
-        target = retargeter.push(frame) if objects is None else retargeter.push(frame, objects[k])
-        t.append(float(kp.t[k]))
-        q.append(np.asarray(target.q, float))
-    return np.array(t), np.array(q)
 
 
 # -- playing ------------------------------------------------------------------------------------------------

@@ -79,8 +79,8 @@ def test_the_watchdog_holds_then_disables_torque(leap, bus, robot):
         hand.move_to(np.full(16, 0.02))
         for k in range(20):
             hand.command(np.full(16, 0.02 + 0.01 * k))  # moving towards 0.21 rad
+            last_command = time.monotonic()
             time.sleep(0.01)
-        last_command = time.monotonic()
         n_at_last = len(bus.goals)
         assert _until(lambda: not any(_torque(bus)), 3.0)
         tripped = time.monotonic() - last_command
