@@ -46,6 +46,9 @@ class DemoEvaluation:
     mode: str
     preference: ContactEvaluation
     fidelity: ContactEvaluation | None
+    """The reconstructed contacts against the real robot's measured touch (a replay on the robot), or None."""
+    real_vs_human: ContactEvaluation | None
+    """The real robot's measured touch against the human's (how well the replay kept the human's contacts)."""
     completion: float | None
     failure: str | None
     success: bool | None
@@ -92,7 +95,10 @@ def _real_contacts(demo: Demo, spec: HandSpec, t: np.ndarray) -> np.ndarray | No
         quiet = tw.data[tw.t - tw.t.min() <= ROBOT_CALIBRATION_S].astype(float)
         thresholds = calibrate_robot_thresholds(quiet)
     held = {scheme: zero_order_hold(s.t, s.data.astype(float), t) for scheme, s in found.items()}
-    return robot_contacts(spec, held.get("twintac"), held.get("fsr"), thresholds)
+    try:
+        return robot_contacts(spec, held.get("twintac"), held.get("fsr"), thresholds)
+    except ValueError as exc:  # a region whose sensor was not recorded, or a stream with too few channels
+        raise T2RError(f"{demo.path or 'demo'}: the real robot's touch: {exc}") from None
 
 
 def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = "kinematic", mode: Mode = "tracked",
@@ -115,8 +121,10 @@ def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = 
     preference = evaluate_contacts(out.contact, human, t)
     real = _real_contacts(demo.raw, spec, t)
     fidelity = None if real is None else evaluate_contacts(out.contact, real, t)
+    real_vs_human = None if real is None else evaluate_contacts(real, human, t)
     tracked = mode == "tracked"
     return DemoEvaluation(name=demo.name, hand=spec.name, mode=mode, preference=preference, fidelity=fidelity,
+                          real_vs_human=real_vs_human,
                           completion=None if tracked else out.completion, failure=out.failure,
                           success=None if tracked else out.success,
                           object_error=None if tracked else object_motion_error(out.object_pose, poses),
@@ -138,12 +146,14 @@ def summary_rows(evaluations: Sequence[DemoEvaluation]) -> list[dict]:
 def _row(name: str, evals: Sequence[DemoEvaluation]) -> dict:
     pref = aggregate(e.preference for e in evals).row()
     fid = [e.fidelity for e in evals if e.fidelity is not None]
+    real = [e.real_vs_human for e in evals if e.real_vs_human is not None]
     completion = [e.completion for e in evals if e.completion is not None]
     obj = [e.object_error["position_pct"] for e in evals if e.object_error is not None]
     return {
         "demo": name, "frames": sum(e.frames for e in evals),
         "preference": pref,
         "fidelity": aggregate(fid).row() if fid else None,
+        "real_vs_human": aggregate(real).row() if real else None,
         "completion_pct": 100 * float(np.mean(completion)) if completion else None,
         "success": sum(1 for e in evals if e.success),
         "failures": [e.failure for e in evals if e.failure],

@@ -70,6 +70,20 @@ def test_a_replay_tracks_the_plan_and_records_on_the_demo_clock(demo_path, leap,
     evaluation = evaluate_demo(merged, leap)  # the existing fidelity path: reconstructed vs the robot's touch
     assert evaluation.fidelity is not None and evaluation.real is not None
     assert evaluation.frames == pytest.approx(2.0 * 30, abs=8)  # only the replayed span is scored
+    # and the robot's measured touch against the human's, counted on the same frames
+    from t2r_toolkit.eval.metrics import evaluate_contacts
+
+    expected = evaluate_contacts(evaluation.real, evaluation.human, evaluation.t)
+    assert evaluation.real_vs_human.row() == expected.row()
+    # a replay that recorded only the fingertips (no FSR stream): one line naming what is missing
+    from dataclasses import replace
+
+    from t2r_toolkit.errors import T2RError
+
+    fsr = [t for t in merged.topics if merged[t].meta.get("source", "").startswith("fsr:")]
+    tips_only = replace(merged, streams={t: s for t, s in merged.streams.items() if t not in fsr})
+    with pytest.raises(T2RError, match="the real robot's touch: region 'palm_1' reads fsr:0 but no fsr stream"):
+        evaluate_demo(tips_only, leap)
 
 
 def test_with_replay_refuses_a_plain_demo(demo_path):
