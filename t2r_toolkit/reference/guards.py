@@ -3,8 +3,10 @@
 Systematic mistakes raise a `T2RError` that names the problem and the fix, before any output is made:
 keypoints in millimetres or centimetres, not in the operator frame, or of the other hand. Per-frame glitches
 are held (the last output repeats, flagged): missing/NaN keypoints (a tracker that lost the hand) and jumps
-(a frame far from the last one). After ``max_held`` consecutive held frames a jump is accepted as a
-re-acquisition, and missing frames are marked rejected.
+(a frame farther from the last accepted one than a hand moves in the time between them). A jump that the next
+``confirm`` frames agree with is a re-acquisition (the tracker re-locked: accepted); one they do not is an
+outlier (held). After ``max_held`` consecutive held frames a jump is accepted anyway, and missing frames are
+marked rejected.
 
     guard = KeypointGuard(side="right", used=[0, 4, 8], jump_m=0.06, wrist_jump_m=0.15, max_held=15)
     verdict = guard.check(keypoints_wrist, wrist_pose)   # Verdict(accept, status, reason)
@@ -126,10 +128,13 @@ class KeypointGuard:
     The first valid frame (and the first after `reset`) gets the systematic checks, which raise."""
 
     def __init__(self, *, side: str, used: Sequence[int], jump_m: float, wrist_jump_m: float, max_held: int,
-                 hand: str = "the robot hand", check_wrist: bool = False):
+                 hand: str = "the robot hand", check_wrist: bool = False, confirm: int = 2):
         self.side = side
         self.used = np.array(sorted(set(used) | set(PALM_KEYPOINTS)))
         self.jump_m, self.wrist_jump_m, self.max_held = jump_m, wrist_jump_m, max_held
+        self.confirm = confirm
+        """Consecutive frames that must agree with a jumped frame before it is taken as a re-acquisition."""
+
         self.hand = hand
         self.check_wrist = check_wrist
         self.reset()
@@ -137,6 +142,12 @@ class KeypointGuard:
     def reset(self) -> None:
         self._last: np.ndarray | None = None
         self._last_wrist: np.ndarray | None = None
+        self._missing = 0
+        """Frames without usable keypoints since the last accepted one: the hand moved meanwhile."""
+        self._prev: tuple[np.ndarray, np.ndarray | None] | None = None
+        """The accepted frame before the last one (keypoints, wrist)."""
+        self._candidate: tuple[np.ndarray, np.ndarray | None, int] | None = None
+        """A jumped frame (keypoints, wrist, frames that agreed with it so far), waiting for confirmation."""
         self._size = 0.0
         self.held = 0
         """Consecutive held frames so far."""
@@ -159,9 +170,11 @@ class KeypointGuard:
         if not np.isfinite(used).all():
             bad = self.used[~np.isfinite(used).all(axis=1)]
             names = ", ".join(str(int(i)) for i in bad[:6]) + (", ..." if len(bad) > 6 else "")
+            self._missing += 1
             return self._hold(f"missing keypoints ({names})")
         if self.check_wrist and (wrist is None or np.shape(wrist) != (7,) or not np.isfinite(wrist).all()
                                  or not 0.5 < math.sqrt(float(np.dot(wrist[3:], wrist[3:]))) < 2.0):
+            self._missing += 1
             return self._hold("missing or invalid wrist pose")
         if self._last is None:
             check_keypoints(kp, self.side, hand=self.hand)
@@ -169,22 +182,49 @@ class KeypointGuard:
         size = hand_size(kp)
         if not 0.5 < size / self._size < 2.0:
             return self._hold(f"implausible hand size ({size:.3f} m, was {self._size:.3f} m)")
-        step = used - self._last[self.used]
+        # the bounds are per frame: after frames without keypoints (a dropout) the hand may have moved that much more
+        jump = self._jump(kp, wrist, self._last, self._last_wrist, 1.0 + self._missing)
+        if jump is not None and self._prev is not None and \
+                self._jump(kp, wrist, self._prev[0], self._prev[1], 1.0 + self._missing) is None:
+            jump = None  # the last accepted frame was the outlier (one just under the bounds): this one is fine
+        if jump is None:
+            self._candidate = None
+            return self._accept(kp, wrist, "ok")
+        # a jump: the re-lock of a tracker if the next frames agree with it, an outlier if they do not
+        cand = self._candidate
+        if cand is not None and self._jump(kp, wrist, cand[0], cand[1], 1.0) is None:
+            agreed = cand[2] + 1
+            if agreed >= self.confirm:
+                self._candidate = None
+                return self._accept(kp, wrist, "reacquired", f"{jump}: {agreed} frames agree")
+            self._candidate = (kp.copy(), None if wrist is None else np.array(wrist, float), agreed)
+        else:
+            self._candidate = (kp.copy(), None if wrist is None else np.array(wrist, float), 0)
+        verdict = self._hold(jump, reacquire=True)
+        if verdict.accept:
+            self._candidate = None
+            return self._accept(kp, wrist, "reacquired", verdict.reason)
+        return verdict
+
+    def _jump(self, kp: np.ndarray, wrist: np.ndarray | None, last: np.ndarray, last_wrist: np.ndarray | None,
+              frames: float) -> str | None:
+        """Why ``kp`` (and ``wrist``) is a jump from ``last`` over ``frames`` frames, or None when it is not."""
+        step = kp[self.used] - last[self.used]
         jump = math.sqrt(float(np.max(np.einsum("ij,ij->i", step, step))))
-        if jump > self.jump_m:
-            verdict = self._hold(f"keypoint jump of {jump:.3f} m", reacquire=True)
-            return self._accept(kp, wrist, "reacquired", verdict.reason) if verdict.accept else verdict
-        if self.check_wrist and self._last_wrist is not None:
-            d = np.asarray(wrist)[:3] - self._last_wrist[:3]
+        if jump > self.jump_m * frames:
+            return f"keypoint jump of {jump:.3f} m"
+        if self.check_wrist and last_wrist is not None and wrist is not None:
+            d = np.asarray(wrist)[:3] - last_wrist[:3]
             move = math.sqrt(float(d @ d))
-            if move > self.wrist_jump_m:
-                verdict = self._hold(f"wrist jump of {move:.3f} m", reacquire=True)
-                return self._accept(kp, wrist, "reacquired", verdict.reason) if verdict.accept else verdict
-        return self._accept(kp, wrist, "ok")
+            if move > self.wrist_jump_m * frames:
+                return f"wrist jump of {move:.3f} m"
+        return None
 
     def _accept(self, kp: np.ndarray, wrist: np.ndarray | None, status: Status, reason: str | None = None) -> Verdict:
+        self._prev = None if self._last is None or status == "reacquired" else (self._last, self._last_wrist)
         self._last = kp.copy()
         self._last_wrist = None if wrist is None else np.array(wrist, float)
+        self._missing = 0
         if status == "ok" and self._size == 0.0 or status == "reacquired":
             self._size = hand_size(kp)
         self.held = 0

@@ -56,6 +56,11 @@ class _LowPass:
         return self._kp.copy(), wrist
 
 
+REACQUIRE_ITERATIONS = 12
+"""Solver iterations of the frame that re-acquires a hand, warm-started from the last solution (a cold start from
+several seeds took 35-45 ms and then snapped the output by up to 2 rad)."""
+
+
 class KinematicRetargeter:
     """The kinematic reference as a streaming retargeter: guards -> low-pass -> mink IK -> `RobotTarget`.
 
@@ -73,6 +78,8 @@ class KinematicRetargeter:
                                    wrist_jump_m=opt.wrist_jump_m, max_held=opt.max_held, check_wrist=self.free,
                                    hand=f"{self.spec.name!r}")
         self.filter = _LowPass(opt.lowpass_cutoff_hz or 0.0)
+        self.max_joint_step = opt.iterations * opt.max_step
+        """[rad] the most a joint target moves in one frame: what a normal frame's iterations can move it."""
         self.needs = Needs(object_pose=obstacle is not None, object_geometry=obstacle is not None)
         """With an obstacle: the object pose every tick (the hand avoids it; contact targets put tips on it)."""
         self.reset()
@@ -92,6 +99,7 @@ class KinematicRetargeter:
         self.filter.reset()
         rest = self.reference.q_rest[self.reference.hand.qpos_adr].copy()
         self._last = RobotTarget(t=math.nan, q=rest, status="held", reason="no frame yet")
+        self._started = False
 
     def push(self, obs: Observation) -> RobotTarget:
         """One observation (operator-frame keypoints, T_world_wrist, the object pose when built with an obstacle)
@@ -107,9 +115,10 @@ class KinematicRetargeter:
             last = self._last
             return replace(last, t=frame.t, status=verdict.status, reason=verdict.reason, flags=(), error_m=math.nan,
                            timing={"total_ms": 1e3 * (time.perf_counter() - t0), "ik_ms": 0.0, "iterations": 0})
-        if verdict.status == "reacquired":
+        iterations = None
+        if verdict.status == "reacquired":  # warm from the last solution, more iterations; the output catches up
             self.filter.reset()
-            self.reference.cold_start()
+            iterations = REACQUIRE_ITERATIONS
         keypoints, wrist = self.filter(frame.t, np.asarray(frame.keypoints, float), wrist)
         pose = obs.object_pose
         if pose is not None and not self.needs.object_pose:
@@ -117,12 +126,17 @@ class KinematicRetargeter:
                            "build it with obstacle=... (an MJCF or MjSpec of the object)")
         if pose is not None and not np.all(np.isfinite(pose)):
             pose = None
-        step = self.reference.step(keypoints, wrist if self.free else np.asarray(frame.wrist, float), pose)
+        step = self.reference.step(keypoints, wrist if self.free else np.asarray(frame.wrist, float), pose,
+                                   iterations=iterations)
+        q = step.q
+        if self._started:  # never more than a normal frame's joint step, also after a hold or a re-acquisition
+            q = self._last.q + np.clip(q - self._last.q, -self.max_joint_step, self.max_joint_step)
         flags = tuple(f"pinch:{finger}" for finger, w in step.pinch.items() if w >= 0.5)
         flags += tuple(f"contact:{finger}" for finger, w in step.contact.items() if w >= 0.5)
         if step.collision_rows:
             flags += ("collision",)
-        target = RobotTarget(t=frame.t, q=step.q, base_pose=step.base_pose, q_base=step.q_base,
+        self._started = True
+        target = RobotTarget(t=frame.t, q=q, base_pose=step.base_pose, q_base=step.q_base,
                              timing={"total_ms": 1e3 * (time.perf_counter() - t0), "ik_ms": step.ik_ms,
                                      "iterations": step.iterations},
                              status=verdict.status, reason=verdict.reason, flags=flags, error_m=step.error_m)
