@@ -321,6 +321,36 @@ def run_human(leap: Leap, keypoints: np.ndarray, scale: float, passes: int = 3) 
     return out
 
 
+def run_noisy(seed: int) -> dict:
+    """The tracker-noise stream of ``tests/test_reacquisition.py`` (jitter, outliers, dropouts, two 0.2 m re-locks)
+    through ours: the largest per-frame step of the joint targets, held frames, and each re-acquisition's cost."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from t2r_toolkit.retarget.contract import Observation
+    from t2r_toolkit.retarget.kinematic import KinematicRetargeter
+    from t2r_toolkit.types import HandMotionFrame
+    from tests.test_reacquisition import noisy_stream
+
+    t, keypoints, wrists, outliers = noisy_stream(seed=seed)
+    r = KinematicRetargeter("leap")
+    out, ms = [], []
+    for k in range(len(t)):
+        frame = HandMotionFrame(t_device=t[k], t_host=t[k], wrist=wrists[k], keypoints=keypoints[k])
+        t0 = time.perf_counter()
+        out.append(r.push(Observation(float(t[k]), frame)))
+        ms.append(1e3 * (time.perf_counter() - t0))
+    q = np.array([o.q for o in out])
+    status = np.array([o.status for o in out])
+    missing = np.isnan(keypoints).any(axis=(1, 2))
+    held = np.isin(status, ("held", "rejected"))
+    return {"frames": len(t), "largest_step_rad": float(np.abs(np.diff(q, axis=0)).max()),
+            "step_bound_rad": r.max_joint_step, "held": int(held.sum()), "held_without_keypoints": int(missing.sum()),
+            "held_with_keypoints": int((held & ~missing).sum()), "outliers_injected": len(outliers),
+            "reacquired": int((status == "reacquired").sum()),
+            "reacquire_ms": [round(m, 2) for m, s in zip(ms, status) if s == "reacquired"], "ms": stats(ms)}
+
+
 def table(result: dict) -> str:
     lines = ["", "reachable targets (scale 1), LEAP:",
              f"  {'method':28s} {'ms median':>9s} {'ms p95':>8s} {'tip err median':>15s} {'p95 [mm]':>9s}"]
@@ -337,6 +367,12 @@ def table(result: dict) -> str:
             lines.append(f"  {name:28s} {r['ms_per_frame']['median']:9.3f} {r['tip_error_mm']['median']:15.1f} "
                          f"{r['tip_error_mm']['p95']:9.1f} {r['finger_finger_penetrating_frames']:14d} "
                          f"{r['finger_palm_penetrating_frames']:12d}")
+    n = result["noisy_tracking"]
+    lines += ["", f"noisy tracking ({n['frames']} frames: jitter, {n['outliers_injected']} outliers, dropouts, 2 re-locks), "
+              "ours:",
+              f"  largest joint step {n['largest_step_rad']:.3f} rad (bound {n['step_bound_rad']:.2f}), held "
+              f"{n['held']} ({n['held_without_keypoints']} without keypoints), re-acquired {n['reacquired']} at "
+              f"{', '.join(f'{m:.1f}' for m in n['reacquire_ms'])} ms"]
     if result["skipped"]:
         lines += ["", "skipped: " + "; ".join(result["skipped"])]
     return "\n".join(lines)
@@ -364,6 +400,7 @@ def main() -> None:
         "reachable": reachable,
         "human_peer_scale": run_human(leap, keypoints, PEER_SCALE),
         "human_our_scale": run_human(leap, keypoints, our_scale),
+        "noisy_tracking": run_noisy(args.seed),
         "skipped": skipped,
         "seconds": round(time.time() - t0, 1),
     }
