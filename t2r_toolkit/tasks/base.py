@@ -28,6 +28,7 @@ from pydantic import AfterValidator, Field, ValidationError
 from t2r_toolkit.config import StrictModel
 from t2r_toolkit.errors import ConfigError, T2RError, UnknownNameError
 from t2r_toolkit.geometry import quat_mul, yaw_quat
+from t2r_toolkit.tasks.camera import Camera, default_camera
 from t2r_toolkit.tasks.objects import ObjectConfig, Piece, object_mesh
 from t2r_toolkit.tasks.tracker import TASK_PREFIX, TaskTracker
 
@@ -250,6 +251,18 @@ class Task(ABC):
     def build(self, scene: mujoco.MjSpec, *, object: str | None = None, seed: int, randomize: bool = True
               ) -> TaskInstance:
         """Add the table, the object(s) and markers to ``scene``; draw random parameters from ``seed``."""
+
+    def cameras(self, instance: TaskInstance) -> tuple[Camera, ...]:
+        """The cameras robot frames of ``instance`` are rendered from when a recording has none (its first is
+        the default); override to place your own. The base: one ``front`` camera on the operator's side."""
+        return (default_camera(instance),)
+
+    def instruction(self, object: str | None = None) -> str:
+        """The task as one sentence for language-conditioned policies (a dataset's task text): the description,
+        naming ``object`` where it says "the object"."""
+        name, _ = self.object_config(object) if hasattr(self.config, "objects") else (object, None)
+        text = self.description
+        return text.replace("the object", f"the {name}") if name else text
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r}, objects={self.objects})"
