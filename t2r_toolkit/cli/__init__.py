@@ -38,6 +38,9 @@ def _mount() -> None:
 
     app.command("teach")(teach.teach)
     robots.mount(app)
+    from t2r_toolkit.cli import export
+
+    app.add_typer(export.app, name="export")
 
 
 @app.callback()

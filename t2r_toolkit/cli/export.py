@@ -1,0 +1,69 @@
+"""``t2r export``: demonstrations as robot-ready datasets (``docs/export.md``)."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+app = typer.Typer(help="Turn demonstrations into robot-ready datasets.", no_args_is_help=True)
+
+
+@app.command("lerobot")
+def lerobot(
+    demos: Annotated[list[Path], typer.Argument(help="Demonstration files (.mcap).")],
+    hand: Annotated[str, typer.Option("--hand", help="Hand name or alias (t2r hands list).")],
+    out: Annotated[Path, typer.Option("--out", help="The dataset folder (created; with --append: extended).")],
+    retargeter: Annotated[str, typer.Option("--retargeter", help="Any registered retargeter: kinematic, "
+                                            "kinematic:contact, teacher:RUN, a plugin's.")] = "kinematic:contact",
+    fps: Annotated[int, typer.Option("--fps", min=1, help="Frames per second of the episodes [Hz].")] = 30,
+    video: Annotated[bool, typer.Option("--video/--no-video", help="Render and encode robot frames.")] = True,
+    width: Annotated[int, typer.Option("--width", min=16, help="Width of the rendered frames [px].")] = 320,
+    mode: Annotated[str, typer.Option("--mode", help="tracked (the object on its tracked pose) or free "
+                                      "(the object by physics).")] = "tracked",
+    append: Annotated[bool, typer.Option("--append", help="Add episodes to an existing dataset with the same "
+                                         "features.")] = False,
+) -> None:
+    """Retarget, simulate and render demonstrations as a LeRobot v3.0 dataset: the robot's joints and base pose,
+    its tactile forces and contacts, the object pose, the retargeter's targets as actions, rendered robot frames,
+    and the human streams as provenance."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeRemainingColumn
+
+    from t2r_toolkit.errors import T2RError
+    from t2r_toolkit.export.lerobot import ExportOptions, export_lerobot
+    from t2r_toolkit.export.render import TryOSMesa
+    from t2r_toolkit.plugins import get_plugins
+
+    if mode not in ("tracked", "free"):
+        raise T2RError(f"--mode {mode!r}: expected tracked or free")
+    spec = get_plugins().hands.get(hand)
+    options = ExportOptions(retargeter=retargeter, fps=fps, video=video, width=width, mode=mode, append=append)
+    console = Console(stderr=True)
+    columns = (TextColumn(f"[{{task.fields[number]}}/{len(demos)}] {{task.description}}"), BarColumn(),
+               TaskProgressColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=console, transient=True, disable=not console.is_terminal) as bar:
+        tasks: dict[int, int] = {}
+
+        def report(number: int, name: str, done: int, total: int) -> None:
+            """Frames retargeted, then simulated (and rendered), of demonstration ``number``."""
+            if number not in tasks:
+                if not console.is_terminal:
+                    print(f"[{number}/{len(demos)}] {name}", file=sys.stderr, flush=True)
+                tasks[number] = bar.add_task(name, total=total, number=number)
+            bar.update(tasks[number], completed=done)
+
+        try:
+            summary = export_lerobot(demos, spec, out, options, progress=report)
+        except TryOSMesa:
+            if "lerobot" not in sys.argv:  # called as a function with other arguments: say what to do instead
+                raise
+            # EGL failed before anything was read or written; OSMesa needs a process that never loaded EGL
+            os.execve(sys.executable, [sys.executable, "-m", "t2r_toolkit", *sys.argv[1:]],
+                      {**os.environ, "MUJOCO_GL": "osmesa"})
+    typer.echo(f"{summary.root}: {summary.episodes} episodes, {summary.frames} frames added "
+               f"({summary.total_episodes} episodes, {summary.total_frames} frames in all) in {summary.seconds:.1f} s, "
+               f"{summary.real_time_factor:.1f}x real time")
