@@ -47,6 +47,7 @@ def spec():
 @pytest.fixture(scope="module")
 def dataset(demos, spec, tmp_path_factory) -> Path:
     """The two demonstrations exported with video, through the CLI."""
+    pytest.importorskip("av", reason="video export needs PyAV: pip install 't2r-toolkit[export]'")
     root = tmp_path_factory.mktemp("export") / "pick_rotate"
     res = run_t2r("export", "lerobot", *map(str, demos), "--hand", "leap", "--out", str(root))
     assert res.code == 0, res.err
