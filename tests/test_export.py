@@ -311,3 +311,25 @@ def test_image_stats_pool_exactly():
 
 def _front() -> Camera:
     return Camera("front", np.eye(4), 320, 240, 1.0, 1.0, 0.0, 0.0)
+
+
+def test_the_recordings_camera_is_used_when_it_has_one():
+    from t2r_toolkit.demo.metadata import DemoMetadata
+    from t2r_toolkit.export.episode import ExportError, episode_cameras
+    from t2r_toolkit.sim.objects import scene_builder
+
+    T = Camera.look_at("x", (-0.5, 0.3, 0.5), (0.0, 0.0, 0.05)).T_world_cam
+    intrinsics = {"width": 640, "height": 360, "fx": 500.0, "fy": 500.0, "cx": 321.0, "cy": 181.0}
+    meta = DemoMetadata(source="rec.mcap", task="pick", object="cube", seed=1,
+                        extra={"T_world_cam": T.tolist(), "camera_intrinsics": intrinsics})
+    (cam,) = episode_cameras(meta, scene_builder(meta), 320)
+    assert (cam.name, cam.width, cam.height) == ("camera", 320, 180)
+    assert np.allclose([cam.fx, cam.fy, cam.cx, cam.cy], [250.0, 250.0, 160.25, 90.25])
+    assert np.allclose(cam.T_world_cam, T)
+    # without intrinsics: the task's camera
+    plain = DemoMetadata(source="rec.mcap", task="pick", object="cube", seed=1, extra={"T_world_cam": T.tolist()})
+    assert episode_cameras(plain, scene_builder(plain), 320)[0].name == "front"
+    bad = DemoMetadata(source="rec.mcap", task="pick", seed=1,
+                       extra={"T_world_cam": T.tolist(), "camera_intrinsics": {"width": 640}})
+    with pytest.raises(ExportError, match="^rec.mcap: metadata camera_intrinsics / T_world_cam: expected"):
+        episode_cameras(bad, scene_builder(bad), 320)

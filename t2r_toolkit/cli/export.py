@@ -64,6 +64,10 @@ def lerobot(
             # EGL failed before anything was read or written; OSMesa needs a process that never loaded EGL
             os.execve(sys.executable, [sys.executable, "-m", "t2r_toolkit", *sys.argv[1:]],
                       {**os.environ, "MUJOCO_GL": "osmesa"})
-    typer.echo(f"{summary.root}: {summary.episodes} episodes, {summary.frames} frames added "
-               f"({summary.total_episodes} episodes, {summary.total_frames} frames in all) in {summary.seconds:.1f} s, "
-               f"{summary.real_time_factor:.1f}x real time")
+    typer.echo(f"{summary.root}: {_count(summary.episodes, 'episode')}, {_count(summary.frames, 'frame')} added "
+               f"({_count(summary.total_episodes, 'episode')}, {_count(summary.total_frames, 'frame')} in all) in "
+               f"{summary.seconds:.1f} s, {summary.real_time_factor:.1f}x real time")
+
+
+def _count(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"

@@ -175,15 +175,16 @@ class DatasetWriter:
         if info.get("fps") != self.fps:
             raise FeatureMismatch(f"{self.root}: the dataset is at {info.get('fps')} fps, this export at {self.fps} "
                                   f"(--fps {info.get('fps')})")
-        self.check_features(self.features, info["features"], str(self.root))
+        self.check_features(self.features, info["features"], "these episodes", self.root)
         return info
 
     @staticmethod
-    def check_features(features: dict[str, dict], dataset: dict[str, dict], source: str) -> None:
-        """`FeatureMismatch` when ``features`` (of episodes from ``source``) differ from the dataset's."""
+    def check_features(features: dict[str, dict], dataset: dict[str, dict], source: str, root: Path) -> None:
+        """`FeatureMismatch` when ``features`` (of the episode of ``source``) differ from the dataset's."""
         diff = difference(dataset, features)
         if diff is not None:
-            raise FeatureMismatch(f"{source}: its episodes' features differ from the dataset's: {diff}")
+            raise FeatureMismatch(f"{source}: its episode's features differ from those of the dataset in {root}: "
+                                  f"{diff}")
 
     def video_file(self, key: str) -> VideoFile:
         """The next free video file of ``key`` (an ``observation.images.*`` feature) for one episode."""

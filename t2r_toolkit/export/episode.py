@@ -31,11 +31,12 @@ import numpy as np
 from t2r_toolkit.demo.metadata import DemoMetadata
 from t2r_toolkit.demo.prepare import PreparedDemo
 from t2r_toolkit.errors import T2RError
-from t2r_toolkit.geometry import continuous_quats, pose_to_matrix
+from t2r_toolkit.geometry import continuous_quats
 from t2r_toolkit.hands.spec import HandSpec
 from t2r_toolkit.retarget.contract import Progress
 from t2r_toolkit.retarget.offline import run_retargeter
 from t2r_toolkit.retarget.registry import build_retargeter, retargeter_needs
+from t2r_toolkit.sensors.pose import load_transform
 from t2r_toolkit.sim.objects import scene_builder, task_object_geometry
 from t2r_toolkit.sim.reconstruct import CONTACT_THRESHOLD_N, Mode, Reconstructor
 from t2r_toolkit.tasks.base import get_task
@@ -45,7 +46,8 @@ log = logging.getLogger(__name__)
 
 INTRINSICS_KEY = "camera_intrinsics"
 """Demonstration metadata: ``{"width", "height", "fx", "fy", "cx", "cy"}`` [px] of the recording's camera, whose
-pose is ``T_world_cam`` (OpenCV axes); with both, robot frames are rendered from that camera (named ``camera``)."""
+pose is ``T_world_cam`` (OpenCV axes; a 4x4, a 7-vector or a file, as the pose drivers take it); with both, robot
+frames are rendered from that camera (named ``camera``)."""
 
 
 class ExportError(T2RError):
@@ -84,12 +86,11 @@ def recording_camera(meta: DemoMetadata) -> Camera | None:
     if raw is None or pose is None:
         return None
     try:
-        T = np.asarray(pose, float)
-        T = pose_to_matrix(T) if T.shape == (7,) else T.reshape(4, 4)
+        T = load_transform(pose, "T_world_cam")
         width, height = int(raw["width"]), int(raw["height"])
         return Camera("camera", T, width, height, float(raw["fx"]), float(raw["fy"]), float(raw["cx"]),
                       float(raw["cy"]))
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, T2RError) as exc:
         raise ExportError(f"{meta.source}: metadata {INTRINSICS_KEY} / T_world_cam: expected "
                           "{width, height, fx, fy, cx, cy} [px] and a (4, 4) or (7,) pose: " + str(exc)) from None
 

@@ -23,7 +23,7 @@ from pydantic import Field
 from t2r_toolkit.config import StrictModel
 from t2r_toolkit.demo.prepare import PreparedDemo, prepare
 from t2r_toolkit.errors import T2RError
-from t2r_toolkit.export.dataset import DatasetWriter
+from t2r_toolkit.export.dataset import DatasetWriter, read_info
 from t2r_toolkit.export.episode import ExportError, episode_cameras, robot_episode
 from t2r_toolkit.export.features import IMAGE_PREFIX, robot_features
 from t2r_toolkit.export.stats import ImageStats
@@ -121,13 +121,16 @@ def export_lerobot(demos: Sequence[str | Path], spec: HandSpec, out: str | Path,
     _check_inputs(paths, options)
     DatasetWriter.check_target(out, append=options.append)
     first = _plan(paths[0], spec, options)
+    existing = read_info(out)
+    if existing is not None:
+        DatasetWriter.check_features(first.features, existing["features"], str(paths[0]), Path(out))
     writer = DatasetWriter(out, first.features, fps=options.fps, robot_type=spec.name, append=options.append)
     before_episodes, before_frames = writer.episodes, writer.frames
     seconds = 0.0
     with writer:
         for number, path in enumerate(paths, 1):
             item = first if number == 1 else _plan(path, spec, options)
-            writer.check_features(item.features, writer.features, str(path))
+            writer.check_features(item.features, writer.features, str(path), writer.root)
             report = None if progress is None else (lambda k, n, i=number, name=path.name: progress(i, name, k, n))
             episode, videos, info = _export_one(item, spec, options, writer, report)
             writer.add(episode.columns, task=episode.task, videos=videos, image_stats=info["stats"],

@@ -14,8 +14,8 @@ import numpy as np
 
 QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
 STATS = ("min", "max", "mean", "std", "count") + tuple(f"q{round(100 * q):02d}" for q in QUANTILES)
-IMAGE_STRIDE = 4
-"""Pixels sampled for image statistics: every 4th row and column of every frame."""
+IMAGE_STRIDE = 8
+"""Pixels sampled for image statistics: every 8th row and column of every frame (1200 of a 320 x 240 frame)."""
 
 Stats = dict[str, np.ndarray]
 
