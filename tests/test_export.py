@@ -15,6 +15,7 @@ import pytest
 from conftest import run_t2r
 from pydantic import ValidationError
 
+from t2r_toolkit.errors import T2RError
 from t2r_toolkit.export import ExportOptions, export_lerobot
 from t2r_toolkit.export.dataset import DatasetError, episode_rows, read_info, read_tasks
 from t2r_toolkit.export.features import FeatureMismatch, robot_features
@@ -333,3 +334,21 @@ def test_the_recordings_camera_is_used_when_it_has_one():
                        extra={"T_world_cam": T.tolist(), "camera_intrinsics": {"width": 640}})
     with pytest.raises(ExportError, match="^rec.mcap: metadata camera_intrinsics / T_world_cam: expected"):
         episode_cameras(bad, scene_builder(bad), 320)
+
+
+def test_a_failing_demonstration_loses_only_itself(demos, spec, tmp_path):
+    from t2r_toolkit.demo.format import DemoWriter, read_demo
+
+    broken = tmp_path / "no_task.mcap"  # a recording whose metadata cannot rebuild its scene
+    demo = read_demo(demos[0])
+    with DemoWriter(broken, metadata={k: v for k, v in demo.metadata.items() if k != "task"}) as out:
+        for topic in demo.topics:
+            stream = demo[topic]
+            for k in range(len(stream)):
+                out.write(topic, stream.data[k], t_device=stream.t_device[k], t_host=stream.t_host[k])
+    root = tmp_path / "ds"
+    with pytest.raises(T2RError, match=f"no_task.mcap: metadata lacks task.*\\(the 1 episode exported before it is "
+                                       f"kept in {root}\\)$"):
+        export_lerobot([demos[0], broken], spec, root, ExportOptions(video=False))
+    assert read_info(root)["total_episodes"] == 1
+    assert not list(root.rglob("*.partial"))

@@ -129,10 +129,17 @@ def export_lerobot(demos: Sequence[str | Path], spec: HandSpec, out: str | Path,
     seconds = 0.0
     with writer:
         for number, path in enumerate(paths, 1):
-            item = first if number == 1 else _plan(path, spec, options)
-            writer.check_features(item.features, writer.features, str(path), writer.root)
             report = None if progress is None else (lambda k, n, i=number, name=path.name: progress(i, name, k, n))
-            episode, videos, info = _export_one(item, spec, options, writer, report)
+            try:
+                item = first if number == 1 else _plan(path, spec, options)
+                writer.check_features(item.features, writer.features, str(path), writer.root)
+                episode, videos, info = _export_one(item, spec, options, writer, report)
+            except T2RError as exc:
+                done = writer.episodes - before_episodes
+                if not done:
+                    raise
+                raise ExportError(f"{exc} (the {done} episode{'s' if done > 1 else ''} exported before it "
+                                  f"{'are' if done > 1 else 'is'} kept in {writer.root})") from exc
             writer.add(episode.columns, task=episode.task, videos=videos, image_stats=info["stats"],
                        video_info=info["video"], extra={"t2r/source": path.name, "t2r/hand": spec.name,
                                                         "t2r/retargeter": options.retargeter, "t2r/mode": options.mode})
