@@ -234,7 +234,7 @@ def test_no_headless_gl_is_one_line(demos, tmp_path):
 def test_falls_back_to_osmesa_when_egl_fails(demos, tmp_path):
     env = {"MUJOCO_GL": "", "__EGL_VENDOR_LIBRARY_FILENAMES": str(tmp_path / "no_vendor.json")}
     res = run_t2r("-v", "export", "lerobot", str(demos[0]), "--hand", "leap", "--out", str(tmp_path / "ds"),
-                  env=env)
+                  "--fps", "10", "--width", "96", env=env)  # few, small frames: software OpenGL is slow
     assert res.code == 0, res.err
     assert "rendering with osmesa" in res.err
     assert read_info(tmp_path / "ds")["total_episodes"] == 1
