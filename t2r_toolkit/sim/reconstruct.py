@@ -120,12 +120,14 @@ class Reconstructor:
             raise T2RError(f"{self.mode} reconstruction needs the object pose every frame")
         self.scene.set_targets(self.data.ctrl[None], np.concatenate([q_target, q_base_target])[None])
         substeps = max(1, round(dt / self.model.opt.timestep))
+        qpos, qvel, _ = self._rows()
+        hold = self.scene.object_q(object_pose)[None] if held else None  # once per frame, not per substep
         for _ in range(substeps):
             if held:
-                self._hold(object_pose)
+                self.scene.hold(qpos, qvel, hold)
             mujoco.mj_step(self.model, self.data)
         if held:
-            self._hold(object_pose)
+            self.scene.hold(qpos, qvel, hold)
             mujoco.mj_fwdPosition(self.model, self.data)
             mujoco.mj_sensorPos(self.model, self.data)
         forces = self.scene.region_forces(self.data.sensordata[None])[0]
