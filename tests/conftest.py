@@ -1,10 +1,16 @@
-"""Shared fixtures: running the real `t2r` CLI, fake plugin distributions on a temporary path."""
+"""Shared fixtures: running the real `t2r` CLI (in this process, or in a fresh one where a test needs a process of
+its own), fake plugin distributions on a temporary path."""
 
 from __future__ import annotations
 
+import contextlib
+import importlib
+import io
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import textwrap
 from dataclasses import dataclass
 from importlib.metadata import entry_points
@@ -14,6 +20,44 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 LEAP_TOML = REPO / "t2r_toolkit" / "hands" / "leap" / "leap_right.toml"
+ALLEGRO_PLUGIN = REPO / "plugins" / "t2r-allegro"
+ALLEGRO_SESSION_ENV = "T2R_TEST_ALLEGRO_TARGET"
+"""Set to the folder the Allegro plugin was installed into for this test session, when it was not installed."""
+
+
+def _installed(dist: str) -> bool:
+    from importlib.metadata import PackageNotFoundError, distribution
+
+    try:
+        distribution(dist)
+    except PackageNotFoundError:
+        return False
+    return True
+
+
+def pytest_configure(config):
+    """The tests that run two hands side by side use the Allegro plugin (plugins/t2r-allegro), which the README
+    installs only after the first test run. When it is not installed, install it for this session with pip into a
+    folder of its own (on sys.path and PYTHONPATH, removed afterwards): it is found through its entry point exactly
+    as after ``pip install ./plugins/t2r-allegro``, and this environment is left untouched."""
+    if _installed("t2r-allegro") or ALLEGRO_SESSION_ENV in os.environ:
+        return
+    root = Path(tempfile.mkdtemp(prefix="t2r-allegro-"))
+    source, target = root / "src", root / "site"
+    shutil.copytree(ALLEGRO_PLUGIN, source)  # pip builds in the copy: no build files in the repository
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--disable-pip-version-check", "--no-deps",
+                    "--no-build-isolation", "--no-index", "--target", str(target), str(source)],
+                   check=True, capture_output=True)
+    sys.path.insert(0, str(target))
+    os.environ["PYTHONPATH"] = os.pathsep.join([str(target), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    os.environ[ALLEGRO_SESSION_ENV] = str(target)
+    config.add_cleanup(lambda: shutil.rmtree(root, ignore_errors=True))
+
+
+def pytest_report_header(config):
+    if ALLEGRO_SESSION_ENV in os.environ:
+        return f"t2r-allegro: not installed here; installed for this session into {os.environ[ALLEGRO_SESSION_ENV]}"
+    return None
 
 
 @dataclass
@@ -27,13 +71,43 @@ def installed_entry_point_plugins() -> list[str]:
     return sorted({ep.name for ep in entry_points(group="t2r")})
 
 
+def _with_only_builtins(env: dict[str, str]) -> dict[str, str]:
+    disabled = [p for p in env.get("T2R_DISABLE_PLUGINS", os.environ.get("T2R_DISABLE_PLUGINS", "")).split(",") if p]
+    return {**env, "T2R_DISABLE_PLUGINS": ",".join(disabled + installed_entry_point_plugins())}
+
+
+def t2r(*args: str, env: dict[str, str] | None = None, only_builtins: bool = False) -> CliResult:
+    """Run ``t2r ARGS`` in this process (`t2r_toolkit.cli.main`, its stdout and stderr captured): the command line
+    exactly as the console script runs it, plugins loaded from scratch, ``env`` set while it runs."""
+    from t2r_toolkit import plugins
+    from t2r_toolkit.cli import main
+
+    overrides = _with_only_builtins(dict(env or {})) if only_builtins else dict(env or {})
+    saved = {key: os.environ.get(key) for key in overrides}
+    os.environ.update(overrides)
+    importlib.invalidate_caches()  # plugin distributions a test just wrote
+    plugins.reset()
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main(list(args))
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        plugins.reset()
+    return CliResult(code, out.getvalue(), err.getvalue())
+
+
 def run_t2r(*args: str, env: dict[str, str] | None = None, only_builtins: bool = False,
             timeout: float = 120) -> CliResult:
-    """Run ``python -m t2r_toolkit.cli ARGS`` in a fresh process (plugins load from scratch)."""
+    """Run ``python -m t2r_toolkit.cli ARGS`` in a fresh process, for what needs one (signals, a fresh
+    interpreter's imports, an environment changed by pip); otherwise use `t2r`."""
     full_env = {**os.environ, **(env or {})}
     if only_builtins:
-        disabled = [p for p in full_env.get("T2R_DISABLE_PLUGINS", "").split(",") if p]
-        full_env["T2R_DISABLE_PLUGINS"] = ",".join(disabled + installed_entry_point_plugins())
+        full_env = _with_only_builtins(full_env)
     proc = subprocess.run([sys.executable, "-m", "t2r_toolkit.cli", *args], capture_output=True, text=True,
                           env=full_env, timeout=timeout)
     return CliResult(proc.returncode, proc.stdout, proc.stderr)
@@ -52,9 +126,16 @@ def make_plugin_dist(root: Path, dist: str, ep_name: str, module: str, code: str
 
 @pytest.fixture
 def plugin_path(tmp_path, monkeypatch):
-    """A folder on sys.path (and PYTHONPATH for subprocesses) to drop fake plugin distributions into."""
+    """A folder on sys.path (and PYTHONPATH for subprocesses) to drop fake plugin distributions into; their modules
+    are forgotten afterwards, so that the next test's plugin of the same module name is imported afresh."""
+    from t2r_toolkit import plugins
+
     root = tmp_path / "site"
     root.mkdir()
     monkeypatch.syspath_prepend(str(root))
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
-    return root
+    yield root
+    for name, module in list(sys.modules.items()):
+        if str(getattr(module, "__file__", None) or "").startswith(str(root)):
+            del sys.modules[name]
+    plugins.reset()

@@ -1,4 +1,5 @@
-"""``t2r plugins``: every plugin with its distribution, version and hooks; broken ones with their error."""
+"""``t2r plugins``: every plugin with its distribution, version and hooks; broken ones with their error (an import
+that failed, a hook that raised, a name another plugin already registered: the error names both providers)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from t2r_toolkit.plugins import get_plugins
 def plugins(as_json: bool = typer.Option(False, "--json", help="Print JSON.")) -> None:
     """List installed t2r plugins (built-ins included), their hooks and what they register."""
     loaded = get_plugins()
+    loaded.collect_all()  # every kind's hooks, so that each plugin shows what it registers (or why it is broken)
     provided: dict[str, list[str]] = {}
     for kind, registry in loaded.registries.items():
         for entry in registry:
