@@ -34,11 +34,17 @@ class PluginError(T2RError):
 
 
 class UnknownNameError(T2RError, KeyError):
-    """A name (hand, layout, task, driver, ...) that no plugin registered."""
+    """A name (hand, layout, task, driver, ...) that no plugin registered; the message lists the registered ones
+    and, for a misspelling, the closest: ``no hand named 'leapp'; registered: leap, leap_right; did you mean
+    'leap'?``."""
 
     def __init__(self, kind: str, name: str, valid: list[str]):
+        import difflib
+
         self.kind, self.name, self.valid = kind, name, sorted(valid)
-        super().__init__(f"no {kind} named {name!r}; registered: {', '.join(self.valid) or '(none)'}")
+        self.suggestions = difflib.get_close_matches(str(name), self.valid, n=3, cutoff=0.6)
+        hint = f"; did you mean {' or '.join(map(repr, self.suggestions))}?" if self.suggestions else ""
+        super().__init__(f"no {kind} named {name!r}; registered: {', '.join(self.valid) or '(none)'}{hint}")
 
     def __str__(self) -> str:  # KeyError would quote the message
         return self.args[0]

@@ -1,17 +1,17 @@
-"""Exact output of `t2r hands list` and the JSON shape other tools rely on."""
+"""Exact output of `t2r hands list` and the JSON shape other tools rely on (the CLI run in-process)."""
 
 from __future__ import annotations
 
 import json
 
-from conftest import run_t2r
+from conftest import t2r
 
 LEAP_ROW = ("leap_right  right   16  8  thumb_tip index_tip middle_tip ring_tip palm_1 palm_2 palm_3 palm_4  "
             "builtin.hands")
 
 
 def test_hands_list_exact_output():
-    result = run_t2r("hands", "list", only_builtins=True)
+    result = t2r("hands", "list", only_builtins=True)
     assert result.code == 0, result.err
     assert result.out == (
         "NAME        SIDE   DOF  K  TACTILE REGIONS                                                      PLUGIN\n"
@@ -20,7 +20,7 @@ def test_hands_list_exact_output():
 
 
 def test_hands_list_json():
-    result = run_t2r("hands", "list", "--json", only_builtins=True)
+    result = t2r("hands", "list", "--json", only_builtins=True)
     assert result.code == 0, result.err
     (leap,) = json.loads(result.out)
     assert {k: leap[k] for k in ("name", "side", "dof", "plugin")} == {
@@ -31,7 +31,7 @@ def test_hands_list_json():
 
 
 def test_hands_show_lists_joints_keypoints_and_regions():
-    result = run_t2r("hands", "show", "leap", only_builtins=True)
+    result = t2r("hands", "show", "leap", only_builtins=True)
     assert result.code == 0, result.err
     lines = result.out.splitlines()
     assert lines[0].startswith("leap_right (right hand, 16 DoF) from ")
@@ -41,6 +41,6 @@ def test_hands_show_lists_joints_keypoints_and_regions():
 
 
 def test_unknown_hand_is_one_line_exit_2():
-    result = run_t2r("hands", "show", "leapp", only_builtins=True)
+    result = t2r("hands", "show", "leapp", only_builtins=True)
     assert result.code == 2
-    assert result.err == "error: no hand named 'leapp'; registered: leap, leap_right\n"
+    assert result.err == "error: no hand named 'leapp'; registered: leap, leap_right; did you mean 'leap'?\n"

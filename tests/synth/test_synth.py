@@ -203,7 +203,7 @@ def test_cli_writes_a_demonstration_and_refuses_an_unknown_task(tmp_path):
     demo = read_demo(path)
     assert demo.metadata["task"] == "pick" and demo.metadata["completion"] >= 0.9
     bad = run_t2r("demo", "synth", "--task", "pik", "--out", str(tmp_path))
-    assert bad.code == 2 and bad.err.strip() == "error: no task named 'pik'; registered: drawer, pick, rotate, wipe"
+    assert bad.code == 2 and bad.err.strip() == "error: no task named 'pik'; registered: drawer, pick, rotate, wipe; did you mean 'pick'?"
 
 
 def test_left_hand_demonstration_uses_the_left_glove(tmp_path):

@@ -179,7 +179,7 @@ def test_cli_tasks_show_and_unknown_task():
     assert any(line.split() == ["bar", "bar", "0.007", "0.120", "0.035", "-", "1"] for line in lines)
     assert "  slide_damping = [1, 4]" in lines and "  max_contact_force = 60" in lines
     bad = run_t2r("tasks", "show", "drawr", only_builtins=True)
-    assert bad.code == 2 and bad.err == "error: no task named 'drawr'; registered: drawer, pick, rotate, wipe\n"
+    assert bad.code == 2 and bad.err == "error: no task named 'drawr'; registered: drawer, pick, rotate, wipe; did you mean 'drawer'?\n"
 
 
 def _doc_plugin_example() -> str:
