@@ -6,44 +6,54 @@
 
 from __future__ import annotations
 
-import sys
+import os
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
-import numpy as np
 import typer
 
 from t2r_toolkit.errors import T2RError
 
+if TYPE_CHECKING:
+    import numpy as np
+
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+PROGRESS_MIN_FRAMES = 300
+"""Inputs shorter than this many frames retarget in a moment: no progress bar."""
 
 
-def _load_npy(path: Path, what: str) -> np.ndarray:
+def load_array(path: Path, what: str) -> np.ndarray:
+    """The real-valued array stored in the .npy file ``path``; a `T2RError` naming the file otherwise."""
+    import numpy as np
+
+    from t2r_toolkit.keypoint_checks import check_real
+
     if not path.is_file():
         raise T2RError(f"{path}: no such file ({what})")
     try:
-        return np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
+        data = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
         raise T2RError(f"{path}: not a .npy array ({what}): {exc}") from None
+    if isinstance(data, np.lib.npyio.NpzFile):
+        names = ", ".join(data.files) or "none"
+        data.close()
+        raise T2RError(f"{path}: an .npz archive (arrays: {names}); {what} must be one .npy array: "
+                       f"np.save('{path.stem}.npy', archive[NAME])")
+    return check_real(data, source=f"{path} ({what})")
 
 
-class _Progress:
-    """Progress on stderr for long inputs: a line at most every half second, and the last one."""
-
-    def __init__(self, label: str, min_frames: int = 300):
-        self.label, self.min_frames = label, min_frames
-        self._t0 = time.monotonic()
-        self._shown = 0.0
-
-    def __call__(self, done: int, total: int) -> None:
-        if total < self.min_frames:
-            return
-        now = time.monotonic() - self._t0
-        if done < total and now - self._shown < 0.5:
-            return
-        self._shown = now
-        print(f"{self.label}: {done}/{total} frames ({100 * done // total}%)", file=sys.stderr, flush=True)
+def check_out(out: Path) -> None:
+    """Refuse an ``--out`` that cannot be written before any work is done."""
+    if out.suffix not in (".npy", ".npz"):
+        raise T2RError(f"--out {out}: expected .npy (joint targets) or .npz (every array)")
+    folder = out.parent
+    if not folder.is_dir():
+        raise T2RError(f"--out {out}: the folder {folder} does not exist (create it first)")
+    if not os.access(folder, os.W_OK):
+        raise T2RError(f"--out {out}: the folder {folder} is not writable")
+    if out.is_dir():
+        raise T2RError(f"--out {out}: is a folder; give a file name ending in .npy or .npz")
 
 
 def retarget(
@@ -68,7 +78,10 @@ def retarget(
                                             "correspondences.")] = False,
 ) -> None:
     """Retarget human hand motion to a robot hand (mink IK with collision avoidance); bad input is held or rejected."""
+    import numpy as np
+
     from t2r_toolkit.cli.hands import get_hand_spec
+    from t2r_toolkit.cli.progress import Progress
     from t2r_toolkit.reference.options import RetargetOptions
     from t2r_toolkit.retarget.offline import retarget_demo, retarget_keypoints
 
@@ -76,42 +89,44 @@ def retarget(
         raise T2RError("give either a demo (DEMO.mcap) or --keypoints KP.npy")
     if unit not in UNITS:
         raise T2RError(f"--unit must be one of {', '.join(UNITS)}, got {unit!r}")
-    if out.suffix not in (".npy", ".npz"):
-        raise T2RError(f"--out {out}: expected .npy (joint targets) or .npz (every array)")
+    check_out(out)
     spec = get_hand_spec(hand)
     options = RetargetOptions(scale=scale, wrist="fixed" if fixed_wrist else "free", collision=not no_collision,
                               pinch=not no_pinch, lowpass_cutoff_hz=lowpass, tip_offset=tip_offset,
                               keypoints="tips" if tips_only else "all")
-    progress = _Progress("retarget")
-    t0 = time.perf_counter()
     if demo is not None:
         if wrist is not None:
             raise T2RError("--wrist goes with --keypoints; a demo carries its own /human/wrist stream")
         if not demo.is_file():
             raise T2RError(f"{demo}: no such file")
-        result = retarget_demo(demo, spec, options, progress=progress)
         source = demo.name
     else:
-        kp = _load_npy(keypoints, "keypoints") * UNITS[unit]
+        kp = load_array(keypoints, "keypoints") * UNITS[unit]
         wr = None
         if wrist is not None:
-            wr = _load_npy(wrist, "wrist poses").astype(float)
+            wr = load_array(wrist, "wrist poses")
             if wr.ndim == 2 and wr.shape[1] == 7:
                 wr[:, :3] *= UNITS[unit]
-        result = retarget_keypoints(spec, kp, wrist=wr, rate_hz=rate, options=options, source=str(keypoints),
-                                    fix_hint="or pass --unit mm" if unit == "m" else "", progress=progress)
         source = keypoints.name
+    t0 = time.perf_counter()
+    with Progress(f"retarget {source}", unit="frames", min_total=PROGRESS_MIN_FRAMES) as progress:
+        if demo is not None:
+            result = retarget_demo(demo, spec, options, progress=progress.update)
+        else:
+            result = retarget_keypoints(spec, kp, wrist=wr, rate_hz=rate, options=options, source=str(keypoints),
+                                        fix_hint="or pass --unit mm" if unit == "m" else "",
+                                        progress=progress.update)
     elapsed = time.perf_counter() - t0
     result.save(out)
     counts = result.counts()
     held = sum(v for k, v in counts.items() if k != "ok")
     n = len(result.t)
     detail = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()) if k != "ok")
-    print(f"retarget: {n} frames in {elapsed:.2f} s ({np.median(result.ms):.2f} ms/frame median)"
-          + (f"; {detail}" if held else ""), file=sys.stderr)
+    typer.echo(f"retarget: {n} frames in {elapsed:.2f} s ({np.median(result.ms):.2f} ms/frame median)"
+               + (f"; {detail}" if held else ""), err=True)
     if held:
         reasons = sorted({r for r, s in zip(result.reasons, result.status) if s != "ok" and r})
         for reason in reasons[:3]:
-            print(f"  {reason}", file=sys.stderr)
+            typer.echo(f"  {reason}", err=True)
     shape = "x".join(str(d) for d in result.q.shape)
     typer.echo(f"{source} -> {out} ({spec.name}, q {shape})")

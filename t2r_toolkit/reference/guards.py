@@ -102,9 +102,27 @@ def check_keypoints(keypoints: np.ndarray, side: str, *, source: str = "keypoint
     check_side(keypoints, side, source=source, hand=hand)
 
 
+KINDS_OF_VALUES = {"b": "booleans", "c": "complex numbers", "m": "time spans", "M": "dates", "O": "Python objects",
+                   "S": "bytes", "U": "strings", "V": "structured records"}
+
+
+def check_real(values: object, *, source: str = "keypoints") -> np.ndarray:
+    """``values`` as a float array when they are real numbers (integers or floats), else `KeypointError` naming
+    what they are: complex values would lose their imaginary part and strings or records fail later, unnamed."""
+    try:
+        arr = np.asarray(values)
+    except ValueError as exc:  # a ragged nesting of lists
+        raise KeypointError(f"{source}: not a regular array of numbers ({exc})") from None
+    if arr.dtype.kind not in "iuf":
+        what = KINDS_OF_VALUES.get(arr.dtype.kind, f"dtype {arr.dtype}")
+        raise KeypointError(f"{source}: expected real numbers (float or integer coordinates), got {what} "
+                            f"(dtype {arr.dtype})")
+    return arr.astype(float, copy=False)
+
+
 def check_shape(keypoints: np.ndarray, *, source: str = "keypoints", frames: bool = False) -> np.ndarray:
     """``keypoints`` as a float array of shape (21, 3), or (T, 21, 3) with ``frames``; else `KeypointError`."""
-    kp = np.asarray(keypoints, dtype=float)
+    kp = check_real(keypoints, source=source)
     expected = (21, 3)
     if (kp.shape[1:] if frames else kp.shape) != expected or (frames and kp.ndim != 3):
         want = "(T, 21, 3)" if frames else "(21, 3)"
