@@ -2,13 +2,14 @@
 
 Runs `t2r_toolkit.collect.Collector`: the sources (default: the synthetic demonstrator) are retargeted to every
 ``--hand``, each hand is simulated with the tracked object, and the viewer (http://127.0.0.1:PORT) shows the
-region contacts against the human's touch. Episodes are one MCAP each in ``--out``. Ctrl-C or SIGTERM finalises
-the open episode (a second signal closes its file at once); a summary per episode is printed at the end.
+region contacts against the human's touch. Episodes are one MCAP each in ``--out``; recording starts at once
+(``--wait-for-start``: when Start is pressed in the viewer). Ctrl-C or SIGTERM finalises the open episode (a
+second signal closes its file at once); a summary per episode is printed at the end, and a note when the sources
+ended before ``--duration`` or ``--episodes`` was reached.
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import signal
@@ -16,11 +17,15 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any, TextIO
 
 import typer
 
-from t2r_toolkit.collect import DEFAULT_RATE_HZ, DEFAULT_SOURCE, CollectOptions, Collector
+from t2r_toolkit.cli.output import emit_json, stdout_to_stderr
+from t2r_toolkit.errors import T2RError
+
+if TYPE_CHECKING:
+    from t2r_toolkit.collect import Collector, EpisodeSummary
 
 PROGRESS_INTERVAL = 1.0
 """Seconds between progress lines on stderr."""
@@ -29,7 +34,8 @@ PROGRESS_INTERVAL = 1.0
 def collect(
     hand: Annotated[list[str] | None, typer.Option("--hand", help="Target hand (repeat for several side by side).")] = None,
     source: Annotated[list[str] | None, typer.Option(
-        "--source", help=f"Sensor driver URI (repeat to fuse several); default {DEFAULT_SOURCE}.")] = None,
+        "--source", help="Sensor driver URI (repeat to fuse several); default synthetic:pick (the simulated "
+                         "demonstrator).")] = None,
     retargeter: Annotated[str, typer.Option(help="Registered retargeter: kinematic (the hand motion alone) or "
                                                  "kinematic:contact (object-aware: fingertips the human holds on the "
                                                  "tracked object are put on it).")] = "kinematic",
@@ -41,8 +47,11 @@ def collect(
     episodes: Annotated[int | None, typer.Option(help="Stop after this many kept episodes.")] = None,
     duration: Annotated[float | None, typer.Option(
         "--duration", "-d", help="Length of each episode [s]; episodes then start and stop by themselves.")] = None,
-    rate: Annotated[float, typer.Option("--rate", help="Loop rate [Hz].")] = DEFAULT_RATE_HZ,
-    no_viewer: Annotated[bool, typer.Option("--no-viewer", help="Run headless (episodes start at once).")] = False,
+    rate: Annotated[float | None, typer.Option("--rate", help="Loop rate [Hz]; default 60.")] = None,
+    no_viewer: Annotated[bool, typer.Option("--no-viewer", help="Run headless (one episode unless --episodes).")]
+    = False,
+    wait_for_start: Annotated[bool, typer.Option("--wait-for-start", help="Record only when Start is pressed in the "
+                                                                          "viewer (default: at once).")] = False,
     host: Annotated[str, typer.Option(help="Viewer address; loopback unless you mean to share it.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Viewer port (0: a free one).")] = 8080,
     json_out: Annotated[bool, typer.Option("--json", help="Print the episode summaries as JSON on stdout.")] = False,
@@ -51,14 +60,36 @@ def collect(
                                               "dynamixel:/dev/ttyUSB0 (docs/real-robot.md).")] = None,
 ) -> None:
     """Collect demonstrations with live robot-touch feedback (Ctrl-C finishes the open episode)."""
-    auto = no_viewer or duration is not None
-    options = CollectOptions(hands=tuple(hand or ("leap",)), sources=tuple(source or (DEFAULT_SOURCE,)),
-                             retargeter=retargeter, task=task, object=object_name, seed=seed, layout=layout, out=out,
+    from t2r_toolkit.collect import CollectOptions
+
+    if wait_for_start and no_viewer:
+        raise T2RError("--wait-for-start needs the viewer's Start button; drop --no-viewer or --wait-for-start")
+    # the defaults the help names (--source, --rate) are CollectOptions' own: left out here, not repeated
+    given = {"sources": tuple(source) if source else None, "rate_hz": rate}
+    options = CollectOptions(hands=tuple(hand or ("leap",)), retargeter=retargeter, task=task, object=object_name,
+                             seed=seed, layout=layout, out=out,
                              episodes=episodes if episodes is not None else (1 if no_viewer else None),
-                             duration=duration, auto_start=auto, rate_hz=rate, robot=robot)
+                             duration=duration, auto_start=not wait_for_start, robot=robot,
+                             **{key: value for key, value in given.items() if value is not None})
+    with stdout_to_stderr() as stdout:  # a library's banner (viser's) must not mix into the summaries or JSON
+        collector, summaries = _run(options, viewer=not no_viewer, host=host, port=port,
+                                    stdout=None if json_out else stdout, quiet=quiet)
+        if json_out:
+            emit_json([s.as_dict() for s in summaries], file=stdout)
+    for note in shortfall_notes(options, summaries, collector.stop_reason):
+        typer.echo(f"note: {note}", err=True)
+    kept = [s for s in summaries if s.kept]
+    typer.echo(f"{len(kept)} episode(s) kept in {out} (stopped: {collector.stop_reason})", err=True)
+
+
+def _run(options, *, viewer: bool, host: str, port: int, stdout: TextIO | None, quiet: bool
+         ) -> tuple[Collector, list[EpisodeSummary]]:
+    """Run the collector (with the viewer's server); each episode's summary goes to ``stdout`` as it ends."""
+    from t2r_toolkit.collect import Collector
+
     server = None
     factory = None
-    if not no_viewer:
+    if viewer:
         from t2r_toolkit.collect.view import CollectView
         from t2r_toolkit.viewer import serve
 
@@ -72,13 +103,15 @@ def collect(
         if server is not None:
             server.stop()
         raise
-    collector.on_summary = lambda s: None if json_out else typer.echo("\n".join(s.lines()))
+    collector.on_summary = None if stdout is None else lambda s: typer.echo("\n".join(s.lines()), file=stdout)
     if server is not None:
         shown = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
         typer.echo(f"viewer: http://{shown}:{server.get_port()}", err=True)
         if host not in ("127.0.0.1", "localhost", "::1"):
             typer.echo(f"note: the viewer listens on {host or 'every interface'}: other machines can open it", err=True)
-        if not auto:
+        if options.auto_start:
+            typer.echo("recording; Stop, Keep and Discard in the viewer, Ctrl-C to finish", err=True)
+        else:
             typer.echo("press Start in the viewer to record an episode; Ctrl-C to finish", err=True)
 
     def on_signal(signum: int, _frame: Any) -> None:
@@ -90,7 +123,7 @@ def collect(
     previous = {}
     if threading.current_thread() is threading.main_thread():
         # with a real robot a hang-up (a closed terminal) must end in torque off too
-        for sig in (signal.SIGINT, signal.SIGTERM) + ((signal.SIGHUP,) if robot else ()):
+        for sig in (signal.SIGINT, signal.SIGTERM) + ((signal.SIGHUP,) if options.robot else ()):
             previous[sig] = signal.signal(sig, on_signal)
     progress = None if quiet else _Progress(collector)
     try:
@@ -104,10 +137,26 @@ def collect(
             signal.signal(sig, handler)
         if server is not None:
             server.stop()
-    if json_out:
-        sys.stdout.write(json.dumps([s.as_dict() for s in summaries], indent=2) + "\n")
-    kept = [s for s in summaries if s.kept]
-    typer.echo(f"{len(kept)} episode(s) kept in {out} (stopped: {collector.stop_reason})", err=True)
+    return collector, summaries
+
+
+def shortfall_notes(options, summaries: list[EpisodeSummary], stop_reason: str | None) -> list[str]:
+    """What the run did not do that was asked for, because the sources ended: an episode shorter than
+    ``--duration``, fewer episodes than ``--episodes``, none at all (Start never pressed)."""
+    if stop_reason != "sources ended":
+        return []
+    notes = []
+    if not options.auto_start and not summaries:
+        notes.append("the sources ended before Start was pressed: no episode was recorded (--wait-for-start)")
+    if options.duration is not None:
+        for s in summaries:
+            if s.stopped_by == "sources ended" and s.duration_s < options.duration - 0.05:
+                notes.append(f"the sources ended {s.duration_s:.1f} s into episode {s.index}, before its "
+                             f"--duration {options.duration:g} s")
+    kept = sum(1 for s in summaries if s.kept)
+    if options.episodes is not None and kept < options.episodes:
+        notes.append(f"the sources ended after {kept} of the {options.episodes} episodes asked (--episodes)")
+    return notes
 
 
 class _Progress:

@@ -1,27 +1,24 @@
-"""``t2r demo``: inspect demonstration files (streams, rates, gaps, metadata, contact fractions)."""
+"""``t2r demo``: inspect demonstration files (streams, rates, gaps, metadata, contact fractions); synthesize some."""
 
 from __future__ import annotations
 
 import logging
 import math
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
-import numpy as np
 import typer
 
 from t2r_toolkit.cli.output import emit_json, table
-from t2r_toolkit.demo.format import Demo, read_demo
-from t2r_toolkit.sensors.touch import human_touch
+from t2r_toolkit.cli.synth import synth
+
+if TYPE_CHECKING:
+    from t2r_toolkit.demo import Demo
 
 log = logging.getLogger(__name__)
 
-app = typer.Typer(help="Inspect demonstration files (MCAP).", no_args_is_help=True)
-
-
-@app.callback()
-def _group() -> None:
-    """Inspect demonstration files (MCAP)."""  # a group even while it has one command
+app = typer.Typer(help="Demonstration files (MCAP): inspect them, synthesize some.", no_args_is_help=True)
+app.command("synth")(synth)
 
 GAP_FACTOR = 3.0
 """A gap is an interval longer than this many median periods."""
@@ -33,6 +30,8 @@ def _finite(x: float, digits: int = 3) -> float | None:
 
 def contact_fractions(demo: Demo, topic: str = "/human/taxels") -> tuple[dict[str, float] | None, str]:
     """(region -> fraction of frames in contact, note); None with the reason when it cannot be computed."""
+    from t2r_toolkit.sensors.touch import human_touch
+
     if not demo.metadata.get("layout"):
         return None, "no tactile layout named in the metadata"
     if topic not in demo or len(demo[topic]) == 0:
@@ -47,6 +46,8 @@ def contact_fractions(demo: Demo, topic: str = "/human/taxels") -> tuple[dict[st
 
 def describe(demo: Demo) -> dict[str, Any]:
     """Everything ``t2r demo info`` shows, as JSON-ready values."""
+    import numpy as np
+
     streams = {}
     for topic, s in demo.streams.items():
         gaps = demo.gaps(topic, GAP_FACTOR) if len(s) > 1 else np.zeros((0, 2))
@@ -78,6 +79,8 @@ def describe(demo: Demo) -> dict[str, Any]:
 def info(file: Annotated[Path, typer.Argument(help="A demonstration file (.mcap).")],
          as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False) -> None:
     """Streams (messages, rate, gaps), duration, metadata keys, attachments and human contact fractions."""
+    from t2r_toolkit.demo import read_demo
+
     d = describe(read_demo(file))
     if as_json:
         emit_json(d)

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from t2r_toolkit.cli.output import table
+from t2r_toolkit.cli.output import emit_json, stdout_to_stderr, table
 
 
 def _fmt(x, digits: int = 1) -> str:
@@ -33,8 +31,10 @@ def eval_command(
 ) -> None:
     """Retarget, reconstruct the robot's contacts and score them: preference alignment (vs the human's touch),
     tactile fidelity (vs a real robot's, when recorded), completion and object error (free mode)."""
+    from t2r_toolkit.cli.progress import Progress
     from t2r_toolkit.errors import T2RError
     from t2r_toolkit.eval.evaluate import evaluate_demo, summary_rows
+    from t2r_toolkit.jsonio import write_json
     from t2r_toolkit.plugins import get_plugins
 
     if mode not in ("tracked", "free"):
@@ -42,25 +42,27 @@ def eval_command(
     if plot and out is None:
         raise T2RError("--plot needs --out DIR to write the PNGs into")
     spec = get_plugins().hands.get(hand)
-    results = []
-    for i, path in enumerate(demos, 1):
+    for path in demos:
         if not path.is_file():
             raise T2RError(f"{path}: no such demonstration file")
-        print(f"[{i}/{len(demos)}] {path.name}", file=sys.stderr, flush=True)
-        results.append(evaluate_demo(path, spec, retargeter=retargeter, mode=mode, rate_hz=rate, threshold=threshold))
-    rows = summary_rows(results)
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "metrics.json").write_text(json.dumps({"hand": spec.name, "mode": mode, "retargeter": retargeter,
-                                                      "rows": rows}, indent=2))
-        if plot:
-            from t2r_toolkit.eval.plots import contact_timeline_png
+    results = []
+    with stdout_to_stderr(), Progress(unit="frames") as progress:  # stdout is for the result alone
+        for i, path in enumerate(demos, 1):
+            task = progress.task(f"[{i}/{len(demos)}] {path.name}")
+            results.append(evaluate_demo(path, spec, retargeter=retargeter, mode=mode, rate_hz=rate,
+                                         threshold=threshold, progress=task.update))
+        rows = summary_rows(results)
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            write_json(out / "metrics.json", {"hand": spec.name, "mode": mode, "retargeter": retargeter, "rows": rows})
+            if plot:
+                from t2r_toolkit.eval.plots import contact_timeline_png
 
-            for r in results:
-                contact_timeline_png(out / f"{r.name}_contacts.png", r.t, r.regions, human=r.human, robot=r.robot,
-                                     real=r.real, title=f"{r.name} on {r.hand} ({r.mode})")
+                for r in results:
+                    contact_timeline_png(out / f"{r.name}_contacts.png", r.t, r.regions, human=r.human,
+                                         robot=r.robot, real=r.real, title=f"{r.name} on {r.hand} ({r.mode})")
     if as_json:
-        typer.echo(json.dumps(rows, indent=2))
+        emit_json(rows)
         return
     typer.echo(f"Preference alignment on {spec.name} ({retargeter}, {mode}): reconstructed vs human touch")
     typer.echo(table(["DEMO", "FRAMES", "F1 %", "ONSET ms", "FPR %", "PREC %", "REC %", "COMPL %", "OBJ ERR %"],

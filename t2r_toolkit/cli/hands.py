@@ -3,19 +3,24 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from t2r_toolkit.cli.output import emit_json, table
 from t2r_toolkit.errors import ConfigError, ConfigErrors, T2RError
-from t2r_toolkit.hands.spec import HandSpec, load_hand_spec
 from t2r_toolkit.plugins import get_plugins
+
+if TYPE_CHECKING:
+    from t2r_toolkit.hands.spec import HandSpec
 
 app = typer.Typer(help="Robot hands: list, show, check, and scaffold a new hand plugin.", no_args_is_help=True)
 
 
 def get_hand_spec(name_or_path: str) -> HandSpec:
     """A registered hand by name or alias, or a hand file by path."""
+    from t2r_toolkit.hands.spec import load_hand_spec
+
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.is_file():
         return load_hand_spec(path)

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
-import json
+import contextlib
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from typing import TextIO
+
+from t2r_toolkit.jsonio import dumps
 
 
 def table(headers: Sequence[str], rows: Sequence[Sequence[object]], *, right: Sequence[int] = ()) -> str:
@@ -18,5 +22,36 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[object]], *, right: Se
     return "\n".join(lines)
 
 
-def emit_json(obj: object) -> None:
-    sys.stdout.write(json.dumps(obj, indent=2) + "\n")
+def emit_json(obj: object, *, indent: int | None = 2, file: TextIO | None = None) -> None:
+    """``obj`` as JSON on ``file`` (default stdout), NaN as null (`t2r_toolkit.jsonio.dumps`)."""
+    out = sys.stdout if file is None else file
+    out.write(dumps(obj, indent=indent) + "\n")
+    out.flush()
+
+
+@contextlib.contextmanager
+def stdout_to_stderr() -> Iterator[TextIO]:
+    """While the block runs, whatever would print on stdout goes to stderr: a library's banner (viser's), a C
+    library's message on file descriptor 1. Yields the real stdout, for the command's own output (its result, its
+    ``--json``), which so stays the only thing there."""
+    sys.stdout.flush()
+    real = sys.stdout
+    saved = None
+    try:
+        out_fd, err_fd = sys.stdout.fileno(), sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):  # not a real file (a test's capture): Python-level only
+        out_fd = err_fd = None
+    if out_fd is not None and out_fd != err_fd:
+        saved = os.dup(out_fd)
+        os.dup2(err_fd, out_fd)
+        real = os.fdopen(os.dup(saved), "w", buffering=1, encoding=sys.stdout.encoding, errors="replace")
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield real
+    finally:
+        real.flush()
+        sys.stderr.flush()
+        if saved is not None:
+            real.close()
+            os.dup2(saved, out_fd)
+            os.close(saved)

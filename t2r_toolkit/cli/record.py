@@ -16,12 +16,13 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from t2r_toolkit.demo.format import DemoError, DemoWriter
-from t2r_toolkit.sensors.base import DeviceGone, Driver, SensorError, open_driver, parse_uri, split_query
+if TYPE_CHECKING:  # imported when the command runs: listing the commands stays cheap
+    from t2r_toolkit.demo import DemoWriter
+    from t2r_toolkit.sensors.base import Driver
 
 log = logging.getLogger(__name__)
 
@@ -33,12 +34,16 @@ JOIN_TIMEOUT = 3.0
 
 def split_options(uri: str) -> tuple[str, dict[str, Any]]:
     """``"pose-dir:/d?rate=15&follow=true"`` -> ``("pose-dir:/d", {"rate": 15, "follow": True})``."""
+    from t2r_toolkit.sensors.base import parse_uri, split_query
+
     scheme, target = parse_uri(uri)
     target, options = split_query(target)
     return f"{scheme}:{target}", options
 
 
 def _key_values(items: list[str]) -> dict[str, Any]:
+    from t2r_toolkit.sensors.base import SensorError
+
     out: dict[str, Any] = {}
     for item in items:
         key, sep, value = item.partition("=")
@@ -64,6 +69,9 @@ def _named_or_attached(value: str | None, attachments: dict[str, bytes]) -> str 
 
 def _pump(driver: Driver, uri: str, writer: DemoWriter, stop: threading.Event) -> None:
     """One source's thread: read frames into the writer until stop, end of source or device gone."""
+    from t2r_toolkit.demo import DemoError
+    from t2r_toolkit.sensors.base import DeviceGone
+
     try:
         while not stop.is_set():
             try:
@@ -106,6 +114,9 @@ def record(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress on stderr.")] = False,
 ) -> None:
     """Record sources into one MCAP demonstration until --duration, Ctrl-C/SIGTERM or the sources end."""
+    from t2r_toolkit.demo import DemoWriter
+    from t2r_toolkit.sensors.base import SensorError, open_driver
+
     attachments: dict[str, bytes] = {}
     for path in attach or []:
         if not path.is_file():

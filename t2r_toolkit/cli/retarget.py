@@ -27,7 +27,7 @@ def load_array(path: Path, what: str) -> np.ndarray:
     """The real-valued array stored in the .npy file ``path``; a `T2RError` naming the file otherwise."""
     import numpy as np
 
-    from t2r_toolkit.keypoint_checks import check_real
+    from t2r_toolkit.reference.guards import check_real
 
     if not path.is_file():
         raise T2RError(f"{path}: no such file ({what})")

@@ -1,66 +1,56 @@
-"""``t2r sensors``: list the registered drivers, probe a source, run a device emulator."""
+"""``t2r sensors``: list the registered drivers, probe a source, run a device emulator, record sources."""
 
 from __future__ import annotations
 
 import json
 import sys
 import time
-from functools import singledispatch
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from t2r_toolkit.cli.output import emit_json, table
+from t2r_toolkit.cli.record import record
 from t2r_toolkit.plugins import get_plugins
-from t2r_toolkit.sensors.base import DeviceGone, SensorError, open_driver, resolve
-from t2r_toolkit.types import ChannelsFrame, DriverStats, HandMotionFrame, JointsFrame, ObjectPoseFrame, TaxelFrame
 
-app = typer.Typer(help="Sensor drivers: list, probe, emulate.", no_args_is_help=True)
+if TYPE_CHECKING:
+    from t2r_toolkit.types import DriverStats
+
+app = typer.Typer(help="Sensor drivers: list, probe, emulate, record.", no_args_is_help=True)
+app.command("record")(record)
 
 LOCAL_HOST = "127.0.0.1"
 
 
 # -- frames as JSON ---------------------------------------------------------------------------------
-@singledispatch
 def frame_to_json(frame: object) -> dict[str, Any]:
     """One frame as a JSON-able dict: ``{"t": seconds, ...}`` with the frame type's payload."""
+    from t2r_toolkit.types import ChannelsFrame, HandMotionFrame, JointsFrame, ObjectPoseFrame, TaxelFrame
+
+    if isinstance(frame, TaxelFrame):
+        return {"t": float(frame.t), "taxels": frame.taxels.tolist()}
+    if isinstance(frame, HandMotionFrame):
+        return {"t": float(frame.t), "wrist": frame.wrist.tolist(), "keypoints": frame.keypoints.tolist()}
+    if isinstance(frame, ObjectPoseFrame):
+        return {"t": float(frame.t), "pose": frame.pose.tolist()}
+    if isinstance(frame, ChannelsFrame):
+        return {"t": float(frame.t), "channels": frame.channels.tolist()}
+    if isinstance(frame, JointsFrame):
+        out: dict[str, Any] = {"t": float(frame.t), "position": frame.position.tolist()}
+        for name in ("velocity", "effort"):
+            value = getattr(frame, name)
+            if value is not None:
+                out[name] = value.tolist()
+        return out
     raise TypeError(f"no JSON form for {type(frame).__name__}")
-
-
-@frame_to_json.register(TaxelFrame)
-def _taxels(frame: TaxelFrame) -> dict[str, Any]:
-    return {"t": float(frame.t), "taxels": frame.taxels.tolist()}
-
-
-@frame_to_json.register(HandMotionFrame)
-def _hand(frame: HandMotionFrame) -> dict[str, Any]:
-    return {"t": float(frame.t), "wrist": frame.wrist.tolist(), "keypoints": frame.keypoints.tolist()}
-
-
-@frame_to_json.register(ObjectPoseFrame)
-def _pose(frame: ObjectPoseFrame) -> dict[str, Any]:
-    return {"t": float(frame.t), "pose": frame.pose.tolist()}
-
-
-@frame_to_json.register(ChannelsFrame)
-def _channels(frame: ChannelsFrame) -> dict[str, Any]:
-    return {"t": float(frame.t), "channels": frame.channels.tolist()}
-
-
-@frame_to_json.register(JointsFrame)
-def _joints(frame: JointsFrame) -> dict[str, Any]:
-    out: dict[str, Any] = {"t": float(frame.t), "position": frame.position.tolist()}
-    for name in ("velocity", "effort"):
-        value = getattr(frame, name)
-        if value is not None:
-            out[name] = value.tolist()
-    return out
 
 
 # -- list -------------------------------------------------------------------------------------------
 def _describe(factory: Any) -> dict[str, Any]:
     """kind / emulator transport of a registered factory, or why it cannot be imported."""
+    from t2r_toolkit.sensors.base import resolve
+
     try:
         cls = resolve(factory)
         emulator = getattr(cls, "emulator", None)
@@ -113,6 +103,7 @@ def probe(
     nothing at all is an error (exit 2).
     """
     from t2r_toolkit.cli.record import split_options  # the same URI?KEY=VALUE options as `t2r sensors record`
+    from t2r_toolkit.sensors.base import DeviceGone, SensorError, open_driver
 
     base, options = split_options(uri)
     driver = _loaded(lambda u: open_driver(u, **options), base)
@@ -146,6 +137,8 @@ def probe(
 # -- emulate ----------------------------------------------------------------------------------------
 def emulator_class(name: str) -> type:
     """The emulator class of the driver registered as ``name`` (a `SensorError` if it has none)."""
+    from t2r_toolkit.sensors.base import SensorError, resolve
+
     registry = get_plugins()["sensor_drivers"]
     driver = _loaded(resolve, registry.get(name))
     if not getattr(driver, "emulator", None):
@@ -156,6 +149,8 @@ def emulator_class(name: str) -> type:
 
 def _loaded(load: Any, what: Any) -> Any:
     """``load(what)``, with a driver module that cannot be imported reported as one `SensorError` line."""
+    from t2r_toolkit.sensors.base import SensorError
+
     try:
         return load(what)
     except ImportError as exc:
@@ -176,6 +171,8 @@ def emulate(
     port: Annotated[int | None, typer.Option("--port", help="Port to bind (network emulators; default: free).")] = None,
 ) -> None:
     """Stream what the device would send; prints the address a driver opens (e.g. /dev/pts/5), one line."""
+    from t2r_toolkit.sensors.base import SensorError
+
     cls = emulator_class(name)
     transport = getattr(cls, "transport", "?")
     options: dict[str, Any] = {}

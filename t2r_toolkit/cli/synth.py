@@ -2,15 +2,14 @@
 
     t2r demo synth --task pick --style pinch --seed 1 --count 3 --out demos/
 
-writes ``demos/<task>_<object>_<style>_<seed>.mcap`` for seeds 1, 2, 3, shows progress on stderr and prints one
-line per demonstration (completion, assistance, duration). Unknown task, object or style names are errors
+writes ``demos/<task>_<object>_<style>_<seed>.mcap`` for seeds 1, 2, 3, shows progress on stderr (seconds
+simulated, attempt, phase) and prints one line per demonstration (completion, assistance, duration). Unknown task, object or style names are errors
 (exit 2) listing the valid ones; a demonstration the scripted human could not complete in its attempts is
 reported and the command exits 1 after the others.
 """
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 from typing import Annotated
@@ -27,28 +26,6 @@ def _assist_text(a: dict) -> str:
             f"max {a['max_force_n']:.2f} N, torque max {1000 * a['max_torque_nm']:.0f} mN m")
 
 
-class _Progress:
-    """One updating line on stderr (a terminal) or a line per attempt (a pipe)."""
-
-    def __init__(self, name: str):
-        self.name = name
-        self.tty = sys.stderr.isatty()
-        self.last = (0, -1.0)
-
-    def __call__(self, attempt: int, t: float, phase: str) -> None:
-        if self.tty:
-            sys.stderr.write(f"\r{self.name}: attempt {attempt}, {t:5.1f} s simulated, {phase:<10}")
-            sys.stderr.flush()
-        elif attempt != self.last[0] or t - self.last[1] >= 4.0:
-            sys.stderr.write(f"{self.name}: attempt {attempt}, {t:.1f} s simulated, {phase}\n")
-            self.last = (attempt, t)
-
-    def done(self) -> None:
-        if self.tty:
-            sys.stderr.write("\r\033[K")
-            sys.stderr.flush()
-
-
 def synth(
     task: Annotated[str, typer.Option("--task", help="The task to demonstrate (t2r tasks list).")],
     out: Annotated[Path, typer.Option("--out", help="Folder for the demonstration files.")],
@@ -63,6 +40,7 @@ def synth(
                                                                    "(rates, noise, retries, assistance).")] = None,
 ) -> None:
     """Synthesize demonstrations of TASK performed by a simulated person wearing the gloves."""
+    from t2r_toolkit.cli.progress import Progress
     from t2r_toolkit.synth import SynthConfig, SynthesisError, demo_filename, load_synth_config, synthesize
     from t2r_toolkit.synth.runner import resolve
 
@@ -74,17 +52,17 @@ def synth(
     failed = 0
     for s in range(seed, seed + count):
         name = demo_filename(task, object_name, style_name, s)
-        progress = _Progress(name)
         t0 = time.perf_counter()
         try:
-            r = synthesize(task, object=object_name, style=style_name, seed=s, speed=speed, side=side, config=cfg,
-                           path=out / name, progress=progress)
+            with Progress(name, unit="s simulated") as progress:
+                r = synthesize(task, object=object_name, style=style_name, seed=s, speed=speed, side=side,
+                               config=cfg, path=out / name,
+                               progress=lambda attempt, t, phase, p=progress: p.update(int(t), None,
+                                                                                       f"attempt {attempt}, {phase}"))
         except SynthesisError as exc:
-            progress.done()
             typer.echo(f"{name}: FAILED: {exc}")
             failed += 1
             continue
-        progress.done()
         tries = "1 attempt" if r.attempts == 1 else f"{r.attempts} attempts"
         typer.echo(f"{out / name}: completion {100 * r.completion:.0f}%, {_assist_text(r.assistance)}, "
                    f"duration {r.duration_s:.2f} s ({tries}, {time.perf_counter() - t0:.1f} s wall)")

@@ -28,12 +28,27 @@ Modules: `options` (`CollectOptions`, constants), `sources` (`Source`, `LiveTouc
 is `t2r_toolkit.collect.view`.
 """
 
-from t2r_toolkit.collect.episodes import EpisodeSummary
-from t2r_toolkit.collect.hands import HandSim, RetargetWorker
-from t2r_toolkit.collect.loop import Collector, HandView, LiveState, Timings
-from t2r_toolkit.collect.options import DEFAULT_RATE_HZ, DEFAULT_SOURCE, STAGES, CollectOptions
-from t2r_toolkit.collect.recorder import Recorder
-from t2r_toolkit.collect.sources import LiveTouch, Source, StreamState
+from typing import TYPE_CHECKING
+
+from t2r_toolkit.lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from t2r_toolkit.collect.episodes import EpisodeSummary
+    from t2r_toolkit.collect.hands import HandSim, RetargetWorker
+    from t2r_toolkit.collect.loop import Collector, HandView, LiveState, Timings
+    from t2r_toolkit.collect.options import DEFAULT_RATE_HZ, DEFAULT_SOURCE, STAGES, CollectOptions
+    from t2r_toolkit.collect.recorder import Recorder
+    from t2r_toolkit.collect.sources import LiveTouch, Source, StreamState
+
+# the loop (MuJoCo, the retargeters) loads on first use: `t2r --help` reads only `options`' defaults
+__getattr__, __dir__ = lazy_exports(__name__, {
+    "episodes": ("EpisodeSummary",),
+    "hands": ("HandSim", "RetargetWorker"),
+    "loop": ("Collector", "HandView", "LiveState", "Timings"),
+    "options": ("DEFAULT_RATE_HZ", "DEFAULT_SOURCE", "STAGES", "CollectOptions"),
+    "recorder": ("Recorder",),
+    "sources": ("LiveTouch", "Source", "StreamState"),
+})
 
 __all__ = ["DEFAULT_RATE_HZ", "DEFAULT_SOURCE", "STAGES", "CollectOptions", "Collector", "EpisodeSummary", "HandSim",
            "HandView", "LiveState", "LiveTouch", "Recorder", "RetargetWorker", "Source", "StreamState", "Timings"]

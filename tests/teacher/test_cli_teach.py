@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import run_t2r
+from conftest import t2r
 from teacher_helpers import leap, write_human_demo
 
 from t2r_toolkit.errors import T2RError
@@ -24,11 +24,13 @@ def demos(tmp_path_factory):
 @pytest.fixture(scope="module")
 def run(demos, tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "pick_cube"
-    result = run_t2r("teach", "--hand", "leap", "--task", "pick", "--demos", str(demos), "--out", str(out),
-                     "--preset", "tiny", "--iterations", "1", timeout=300)
+    result = t2r("teach", "--hand", "leap", "--task", "pick", "--demos", str(demos), "--out", str(out),
+                 "--preset", "tiny", "--iterations", "1")
     assert result.code == 0, result.err
     assert result.out.startswith("teacher pick/cube on leap_right: 1 iterations, 32 env steps in ")
-    assert "retargeting pick_cube_1.mcap: 44/44 frames" in result.err and "it 1/1 [" in result.err
+    # progress in a pipe: one line per finished task (a rich bar on a terminal)
+    assert "retargeting pick_cube_1.mcap: 44/44 frames (100%)\n" in result.err
+    assert "PPO: 1/1 iterations (100%); reward " in result.err
     return out
 
 
@@ -41,12 +43,12 @@ def test_teach_writes_a_run_that_names_its_inputs(run, demos):
 
 
 def test_teach_refuses_an_existing_run_and_changed_settings_in_one_line(run, demos):
-    again = run_t2r("teach", "--hand", "leap", "--task", "pick", "--demos", str(demos), "--out", str(run),
-                    "--preset", "tiny")
+    again = t2r("teach", "--hand", "leap", "--task", "pick", "--demos", str(demos), "--out", str(run),
+                "--preset", "tiny")
     assert again.code == 2 and again.err.strip().count("\n") == 0
     assert "already holds a teacher run: pass --resume" in again.err
-    changed = run_t2r("teach", "--hand", "leap", "--task", "pick", "--demos", str(demos), "--out", str(run),
-                      "--preset", "tiny", "--no-tactile", "--resume", "--iterations", "2")
+    changed = t2r("teach", "--hand", "leap", "--task", "pick", "--demos", str(demos), "--out", str(run),
+                  "--preset", "tiny", "--no-tactile", "--resume", "--iterations", "2")
     assert changed.code == 2 and "cannot resume with different settings: reward.tactile = 0.0 (the run has 1.0)" \
         in changed.err
 
