@@ -239,7 +239,7 @@ class Plugins:
                 registry.add_all(staged, plugin)
             except T2RError as exc:
                 self._mark_broken(plugin, f"{hook_name}: {exc}")
-            except Exception as exc:
+            except Exception as exc:  # noqa: BLE001 - a plugin's bug is its own: marked broken, the rest loads
                 self._mark_broken(plugin, f"{hook_name}: {_describe(exc)}")
 
     def _mark_broken(self, plugin: str, error: str) -> None:
@@ -285,7 +285,7 @@ class Plugins:
                 clash = sorted(set(added) & taken) or sorted({n for n in added if added.count(n) > 1})
                 if clash:
                     raise PluginError(f"command {clash[0]!r} is already a t2r command")
-            except Exception as exc:
+            except Exception as exc:  # noqa: BLE001 - a plugin's bug is its own: marked broken, the rest works
                 app.registered_commands[:], app.registered_groups[:] = before
                 error = str(exc) if isinstance(exc, T2RError) else _describe(exc)
                 self._mark_broken(impl.plugin_name, f"t2r_commands: {error}")

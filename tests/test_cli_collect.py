@@ -6,10 +6,10 @@ from __future__ import annotations
 import re
 
 import pytest
-
 from conftest import t2r
-from t2r_toolkit.demo import read_demo
 from test_collect import scripted_pick
+
+from t2r_toolkit.demo import read_demo
 
 
 @pytest.fixture(scope="module")

@@ -6,23 +6,23 @@ from __future__ import annotations
 import sys
 
 import pytest
-
 from conftest import make_plugin_dist, t2r
+
 from t2r_toolkit import __version__
 
 
 @pytest.mark.parametrize(("args", "line"), [
-    (["bogus"], "error: t2r: no such command 'bogus'; commands: collect, demo, eval, hands, plugins, retarget, "
-                "sensors, tasks, teach (see 't2r --help')"),
+    (["bogus"], ("error: t2r: no such command 'bogus'; commands: collect, demo, eval, hands, plugins, retarget, "
+                 "sensors, tasks, teach (see 't2r --help')")),
     (["colect"], "error: t2r: no such command 'colect'; did you mean 'collect'? (see 't2r --help')"),
     (["hands", "lst"], "error: t2r hands: no such command 'lst'; did you mean 'list'? (see 't2r hands --help')"),
     (["eval"], "error: t2r eval: missing argument 'demos' (see 't2r eval --help')"),
-    (["collect", "--rate", "abc"], "error: t2r collect: invalid value for '--rate': Input should be a valid number, "
-                                   "unable to parse string as a number (see 't2r collect --help')"),
-    (["collect", "--episode", "1"], "error: t2r collect: no such option: --episode; did you mean --episodes? "
-                                    "(see 't2r collect --help')"),
-    (["hands", "list", "--jsn"], "error: t2r hands list: no such option: --jsn; did you mean --json? "
-                                 "(see 't2r hands list --help')"),
+    (["collect", "--rate", "abc"], ("error: t2r collect: invalid value for '--rate': Input should be a valid "
+                                    "number, unable to parse string as a number (see 't2r collect --help')")),
+    (["collect", "--episode", "1"], ("error: t2r collect: no such option: --episode; did you mean --episodes? "
+                                     "(see 't2r collect --help')")),
+    (["hands", "list", "--jsn"], ("error: t2r hands list: no such option: --jsn; did you mean --json? "
+                                  "(see 't2r hands list --help')")),
 ])
 def test_a_usage_error_is_one_line_exit_2(args, line):
     """Each of these was ~50 lines of traceback ending in ModuleNotFoundError: No module named 'click' (exit 1)."""
@@ -33,7 +33,8 @@ def test_a_usage_error_is_one_line_exit_2(args, line):
 def test_a_misspelt_registered_name_gets_a_suggestion():
     result = t2r("tasks", "show", "rotat", only_builtins=True)
     assert result.code == 2
-    assert result.err == "error: no task named 'rotat'; registered: drawer, pick, rotate, wipe; did you mean 'rotate'?\n"
+    assert result.err == ("error: no task named 'rotat'; registered: drawer, pick, rotate, wipe; "
+                          "did you mean 'rotate'?\n")
 
 
 def test_version():

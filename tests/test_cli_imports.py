@@ -9,7 +9,6 @@ import subprocess
 import sys
 
 import pytest
-
 from conftest import REPO
 
 HEAVY = ("mujoco", "mink", "torch", "viser", "trimesh", "scipy", "matplotlib", "t2r_toolkit.reference",

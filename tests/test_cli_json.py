@@ -8,10 +8,10 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import t2r
-from t2r_toolkit.jsonio import dumps, plain, write_json
 from test_collect import scripted_pick
+
+from t2r_toolkit.jsonio import dumps, plain, write_json
 
 
 def strict_loads(text: str):
@@ -70,7 +70,8 @@ def test_stdout_to_stderr_moves_c_level_writes_too_in_a_real_process():
             "with stdout_to_stderr() as out:\n"
             "    os.write(1, b'from C\\n'); print('from Python'); out.write('the result\\n')\n"
             "print('after')\n")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=60)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=60,
+                          check=False)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout == "the result\nafter\n"
     assert "from C\n" in proc.stderr and "from Python\n" in proc.stderr

@@ -97,13 +97,13 @@ def test_keypoint_files_of_the_wrong_kind_are_one_line_errors_naming_the_file(tm
     np.save(tmp_path / "wrist_c.npy", np.tile([0, 0, 0.3, 1, 0, 0, 0], (5, 1)) + 1j)
     np.save(tmp_path / "kp.npy", good)
     cases = [
-        (("--keypoints", str(tmp_path / "kp.npz")), f"{tmp_path / 'kp.npz'}: an .npz archive (arrays: keypoints); "
-                                                    "keypoints must be one .npy array"),
+        (("--keypoints", str(tmp_path / "kp.npz")), (f"{tmp_path / 'kp.npz'}: an .npz archive (arrays: keypoints); "
+                                                     "keypoints must be one .npy array")),
         (("--keypoints", str(tmp_path / "archive.npy")), "an .npz archive (arrays: keypoints)"),
-        (("--keypoints", str(tmp_path / "strings.npy")), f"{tmp_path / 'strings.npy'} (keypoints): expected real "
-                                                         "numbers (float or integer coordinates), got strings"),
-        (("--keypoints", str(tmp_path / "complex.npy")), "(keypoints): expected real numbers (float or integer "
-                                                         "coordinates), got complex numbers (dtype complex128)"),
+        (("--keypoints", str(tmp_path / "strings.npy")), (f"{tmp_path / 'strings.npy'} (keypoints): expected real "
+                                                          "numbers (float or integer coordinates), got strings")),
+        (("--keypoints", str(tmp_path / "complex.npy")), ("(keypoints): expected real numbers (float or integer "
+                                                          "coordinates), got complex numbers (dtype complex128)")),
         (("--keypoints", str(tmp_path / "kp.npy"), "--wrist", str(tmp_path / "wrist_c.npy")),
          "wrist_c.npy (wrist poses): expected real numbers (float or integer coordinates), got complex numbers"),
     ]

@@ -10,8 +10,8 @@ import subprocess
 import sys
 
 import pytest
-
 from conftest import ALLEGRO_SESSION_ENV, LEAP_TOML, REPO, make_plugin_dist, run_t2r, t2r
+
 from t2r_toolkit.plugins import Plugins
 
 HAND_PLUGIN = """

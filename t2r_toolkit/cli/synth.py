@@ -3,9 +3,9 @@
     t2r demo synth --task pick --style pinch --seed 1 --count 3 --out demos/
 
 writes ``demos/<task>_<object>_<style>_<seed>.mcap`` for seeds 1, 2, 3, shows progress on stderr (seconds
-simulated, attempt, phase) and prints one line per demonstration (completion, assistance, duration). Unknown task, object or style names are errors
-(exit 2) listing the valid ones; a demonstration the scripted human could not complete in its attempts is
-reported and the command exits 1 after the others.
+simulated, attempt, phase) and prints one line per demonstration (completion, assistance, duration). Unknown task,
+object or style names are errors (exit 2) listing the valid ones; a demonstration the scripted human could not
+complete in its attempts is reported and the command exits 1 after the others.
 """
 
 from __future__ import annotations

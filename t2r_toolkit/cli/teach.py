@@ -5,7 +5,8 @@
         --iterations 600
 
 Progress on stderr (rich bars on a terminal: the demonstrations' retargeting, then the iterations with their
-rewards; a line every few seconds in a pipe); at the end one summary line on stdout, the run folder holding checkpoints, ``manifest.json``, ``curves.jsonl`` and ``rewards.png``.
+rewards; a line every few seconds in a pipe); at the end one summary line on stdout, the run folder holding
+checkpoints, ``manifest.json``, ``curves.jsonl`` and ``rewards.png``.
 """
 
 from __future__ import annotations

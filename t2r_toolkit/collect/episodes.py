@@ -5,9 +5,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
+
+from t2r_toolkit.jsonio import plain
 
 
 # -- episodes ---------------------------------------------------------------------------------------------
@@ -48,10 +49,10 @@ class EpisodeSummary:
 
     def as_dict(self) -> dict:
         """JSON values (NaN as None)."""
-        return jsonable({"index": self.index, "path": str(self.path), "kept": self.kept,
-                          "duration_s": self.duration_s, "ticks": self.ticks, "stopped_by": self.stopped_by,
-                          "hands": self.hands, "stale": self.stale, "late_ticks": self.late_ticks,
-                          "dropped": self.dropped})
+        return plain({"index": self.index, "path": str(self.path), "kept": self.kept,
+                      "duration_s": self.duration_s, "ticks": self.ticks, "stopped_by": self.stopped_by,
+                      "hands": self.hands, "stale": self.stale, "late_ticks": self.late_ticks,
+                      "dropped": self.dropped})
 
 
 def _pct(x: float) -> str:
@@ -71,16 +72,3 @@ class Episode:
         self.summary: EpisodeSummary | None = None
         self.touched = 0
         """Ticks that had the glove's touch (without any, agreement with the human is not scored)."""
-
-
-def jsonable(value: Any) -> Any:
-    """Plain JSON values (NaN and inf as None)."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value

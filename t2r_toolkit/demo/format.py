@@ -32,6 +32,7 @@ import numpy as np
 
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.geometry import continuous_quats, slerp
+from t2r_toolkit.jsonio import dumps
 from t2r_toolkit.types import ChannelsFrame, Frame, HandMotionFrame, JointsFrame, ObjectPoseFrame, TaxelFrame
 
 log = logging.getLogger(__name__)
@@ -97,16 +98,6 @@ def _spec_for(topic: str, array: np.ndarray, interp: str | None) -> StreamSpec:
     if interp is None:
         interp = "linear" if dtype.kind in "fc" else "hold"
     return StreamSpec(dtype.str, array.shape, interp)
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, (Path, os.PathLike)):
-        return os.fspath(value)
-    raise TypeError(f"metadata value of type {type(value).__name__} is not JSON-serialisable")
 
 
 def _media_type(name: str) -> str:
@@ -244,7 +235,7 @@ class DemoWriter:
     def add_metadata(self, values: Mapping[str, Any]) -> None:
         """Add metadata keys (later records override earlier keys on reading)."""
         try:
-            record = {str(k): json.dumps(v, default=_json_default) for k, v in values.items()}
+            record = {str(k): dumps(v) for k, v in values.items()}  # NaN as null: the record stays JSON
         except TypeError as exc:
             raise DemoError(f"{self.path}: metadata: {exc}") from None
         self._enter()

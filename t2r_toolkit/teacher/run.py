@@ -22,6 +22,7 @@ import subprocess
 from pathlib import Path
 
 from t2r_toolkit.errors import T2RError
+from t2r_toolkit.jsonio import dumps
 from t2r_toolkit.teacher.config import TeacherConfig
 from t2r_toolkit.teacher.data import TeacherData
 
@@ -133,7 +134,7 @@ class RunFolder:
     def write_manifest(self, manifest: dict) -> None:
         manifest = {**manifest, "updated": _now()}
         tmp = self.manifest_path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(manifest, indent=2) + "\n")
+        tmp.write_text(dumps(manifest, indent=2) + "\n")
         tmp.replace(self.manifest_path)
 
     def config(self) -> TeacherConfig:

@@ -26,6 +26,7 @@ import torch
 from rsl_rl.utils.log_writer import LogWriter
 
 from t2r_toolkit.hands.spec import HandSpec
+from t2r_toolkit.jsonio import dumps
 from t2r_toolkit.teacher.config import TeacherConfig
 from t2r_toolkit.teacher.data import TeacherData, demo_files, file_sha256, teacher_data_from_demos
 from t2r_toolkit.teacher.env import TeacherEnv
@@ -96,7 +97,7 @@ class RunWriter(LogWriter):
             return
         row = {"it": self._it, "env_steps": (self._it + 1) * self.steps_per_iteration, **self._row}
         with open(self.run.curves_path, "a") as f:  # one line per iteration; a crash loses at most the last
-            f.write(json.dumps(row) + "\n")
+            f.write(dumps(row) + "\n")  # a NaN loss is null: every line stays JSON
         self._row = {}
 
     def save_model(self, model_path: str, it: int) -> None:
