@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import run_t2r
+from conftest import t2r
 
 from t2r_toolkit.demo.format import DemoWriter, read_demo
 from t2r_toolkit.demo.prepare import zero_order_hold
@@ -103,7 +103,7 @@ def test_tactile_fidelity_against_recorded_robot_touch(tmp_path, pick_demo):
 
 def test_cli_prints_the_tables_and_writes_json_and_plots(tmp_path, pick_demo):
     out = tmp_path / "eval"
-    result = run_t2r("eval", str(pick_demo), "--hand", "leap", "--out", str(out), "--plot")
+    result = t2r("eval", str(pick_demo), "--hand", "leap", "--out", str(out), "--plot")
     assert result.code == 0, result.err
     lines = result.out.splitlines()
     assert lines[0] == "Preference alignment on leap_right (kinematic, tracked): reconstructed vs human touch"
@@ -116,9 +116,9 @@ def test_cli_prints_the_tables_and_writes_json_and_plots(tmp_path, pick_demo):
 
 
 def test_cli_bad_input_exits_2(tmp_path, pick_demo):
-    missing = run_t2r("eval", str(tmp_path / "none.mcap"), "--hand", "leap")
+    missing = t2r("eval", str(tmp_path / "none.mcap"), "--hand", "leap")
     assert missing.code == 2 and "no such demonstration file" in missing.err
-    mode = run_t2r("eval", str(pick_demo), "--mode", "kinematic")
+    mode = t2r("eval", str(pick_demo), "--mode", "kinematic")
     assert mode.code == 2 and mode.err.strip() == "error: --mode 'kinematic': expected tracked or free"
-    hand = run_t2r("eval", str(pick_demo), "--hand", "leapp")
+    hand = t2r("eval", str(pick_demo), "--hand", "leapp")
     assert hand.code == 2 and "no hand named 'leapp'" in hand.err

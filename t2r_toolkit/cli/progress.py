@@ -58,7 +58,10 @@ class Progress:
         return self._bar
 
     def close(self) -> None:
-        """Stop the live display (the bars stay on screen as they were last drawn)."""
+        """Stop the live display (the bars stay on screen as they were last drawn); in a pipe, print each task's
+        last state if it was not printed yet."""
+        for task in self._tasks.values():
+            task.flush()
         if self._bar is not None:
             self._bar.stop()
             self._bar = None
@@ -75,7 +78,8 @@ class _Task:
         self.progress, self.description, self.unit = progress, description, unit
         self._id = None
         self._shown_at = time.monotonic()  # in a pipe, a task done within the interval prints only its last line
-        self._last = (-1, None)
+        self._state: tuple[int, int | None, str] | None = None
+        self._printed: tuple[int, int | None, str] | None = None
 
     def update(self, done: int, total: int | None = None, info: str = "") -> None:
         p = self.progress
@@ -87,12 +91,20 @@ class _Task:
                 self._id = bar.add_task(self.description, total=total, info=info, unit=self.unit)
             bar.update(self._id, completed=done, total=total, info=info)
             return
-        now = time.monotonic()
+        self._state = (done, total, info)
         finished = total is not None and done >= total
-        if (finished and self._last[0] != done) or now - self._shown_at >= p.pipe_interval_s:
-            self._shown_at, self._last = now, (done, total)
-            of = f"{done}" if total is None else f"{done}/{total}"
-            pct = f" ({100 * done // total}%)" if total else ""
-            unit = f" {self.unit}" if self.unit else ""
-            p.console.print(f"{self.description}: {of}{unit}{pct}" + (f"; {info}" if info else ""),
-                            markup=False, highlight=False, soft_wrap=True)
+        if finished or time.monotonic() - self._shown_at >= p.pipe_interval_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """In a pipe: print the newest state unless it is the one printed last."""
+        p = self.progress
+        if p.live or self._state is None or self._state == self._printed:
+            return
+        done, total, info = self._printed = self._state
+        self._shown_at = time.monotonic()
+        of = f"{done}" if total is None else f"{done}/{total}"
+        pct = f" ({100 * done // total}%)" if total else ""
+        unit = f" {self.unit}" if self.unit else ""
+        p.console.print(f"{self.description}: {of}{unit}{pct}" + (f"; {info}" if info else ""),
+                        markup=False, highlight=False, soft_wrap=True)

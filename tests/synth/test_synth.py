@@ -20,7 +20,7 @@ from t2r_toolkit.synth.human import operator_frame_from_keypoints
 from t2r_toolkit.synth.runner import ASSIST_TOPIC
 from t2r_toolkit.tasks import get_task
 from t2r_toolkit.types import HandMotionFrame, ObjectPoseFrame, TaxelFrame
-from tests.conftest import run_t2r
+from tests.conftest import t2r
 
 EPOCH = 1_700_000_000.0
 SEED = 2
@@ -195,15 +195,16 @@ def test_synthetic_driver_streams_the_three_kinds_in_real_time():
 
 
 def test_cli_writes_a_demonstration_and_refuses_an_unknown_task(tmp_path):
-    r = run_t2r("demo", "synth", "--task", "pick", "--seed", "1", "--count", "1", "--out", str(tmp_path))
+    r = t2r("demo", "synth", "--task", "pick", "--seed", "1", "--count", "1", "--out", str(tmp_path))
     assert r.code == 0, r.err
     path = tmp_path / "pick_cube_pinch_1.mcap"
     assert r.out.startswith(f"{path}: completion ") and "assistance" in r.out and "duration" in r.out
     assert "attempt 1" in r.err  # progress on stderr
     demo = read_demo(path)
     assert demo.metadata["task"] == "pick" and demo.metadata["completion"] >= 0.9
-    bad = run_t2r("demo", "synth", "--task", "pik", "--out", str(tmp_path))
-    assert bad.code == 2 and bad.err.strip() == "error: no task named 'pik'; registered: drawer, pick, rotate, wipe; did you mean 'pick'?"
+    bad = t2r("demo", "synth", "--task", "pik", "--out", str(tmp_path))
+    assert bad.code == 2
+    assert bad.err.strip() == "error: no task named 'pik'; registered: drawer, pick, rotate, wipe; did you mean 'pick'?"
 
 
 def test_left_hand_demonstration_uses_the_left_glove(tmp_path):

@@ -8,7 +8,7 @@ import json
 import mujoco
 import numpy as np
 import pytest
-from conftest import REPO, make_plugin_dist, run_t2r
+from conftest import REPO, make_plugin_dist, t2r
 
 from t2r_toolkit.errors import ConfigError, UnknownNameError
 from t2r_toolkit.hands.model import HandModel
@@ -161,7 +161,7 @@ def test_config_changes_are_validated():
 
 
 def test_cli_tasks_list_json():
-    result = run_t2r("tasks", "list", "--json", only_builtins=True)
+    result = t2r("tasks", "list", "--json", only_builtins=True)
     assert result.code == 0, result.err
     rows = {r["name"]: r for r in json.loads(result.out)}
     assert sorted(rows) == PAPER_TASKS
@@ -172,14 +172,15 @@ def test_cli_tasks_list_json():
 
 
 def test_cli_tasks_show_and_unknown_task():
-    result = run_t2r("tasks", "show", "drawer", only_builtins=True)
+    result = t2r("tasks", "show", "drawer", only_builtins=True)
     assert result.code == 0, result.err
     lines = result.out.splitlines()
     assert lines[0] == "drawer: Drawer opening: grasp the handle and pull the drawer open."
     assert any(line.split() == ["bar", "bar", "0.007", "0.120", "0.035", "-", "1"] for line in lines)
     assert "  slide_damping = [1, 4]" in lines and "  max_contact_force = 60" in lines
-    bad = run_t2r("tasks", "show", "drawr", only_builtins=True)
-    assert bad.code == 2 and bad.err == "error: no task named 'drawr'; registered: drawer, pick, rotate, wipe; did you mean 'drawer'?\n"
+    bad = t2r("tasks", "show", "drawr", only_builtins=True)
+    assert bad.code == 2
+    assert bad.err == "error: no task named 'drawr'; registered: drawer, pick, rotate, wipe; did you mean 'drawer'?\n"
 
 
 def _doc_plugin_example() -> str:
@@ -191,7 +192,7 @@ def _doc_plugin_example() -> str:
 def test_the_documented_task_plugin_registers_and_scores(plugin_path):
     """The plugin example of docs/tasks.md, installed as a distribution: listed by the CLI, and its metric works."""
     make_plugin_dist(plugin_path, "t2r-push", "push", "t2r_push", _doc_plugin_example())
-    result = run_t2r("tasks", "list", "--json")
+    result = t2r("tasks", "list", "--json")
     assert result.code == 0, result.err
     rows = {r["name"]: r for r in json.loads(result.out)}
     assert rows["push"]["plugin"] == "push" and rows["push"]["objects"] == ["cube"]
@@ -213,7 +214,7 @@ def test_the_documented_task_plugin_registers_and_scores(plugin_path):
 
 
 def test_cli_tasks_list_exact_output_is_the_documented_one():
-    result = run_t2r("tasks", "list", only_builtins=True)
+    result = t2r("tasks", "list", only_builtins=True)
     assert result.code == 0, result.err
     doc = (REPO / "docs" / "tasks.md").read_text().split("$ t2r tasks list\n", 1)[1].split("$ ", 1)[0]
     assert result.out == doc
