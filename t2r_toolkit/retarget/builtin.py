@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from t2r_toolkit.hookspecs import hookimpl
-from t2r_toolkit.retarget.contract import Needs, RetargeterType
 
 
 def _build_teacher(spec, *, argument=None, geometry=None):
@@ -14,6 +13,8 @@ def _build_teacher(spec, *, argument=None, geometry=None):
 
 @hookimpl
 def t2r_retargeters(register):
+    # imported when the retargeters are asked for: registering the plugin (every command, --help) stays cheap
+    from t2r_toolkit.retarget.contract import Needs, RetargeterType
     from t2r_toolkit.retarget.kinematic import build_contact, build_kinematic
 
     register("kinematic", RetargeterType(build_kinematic, Needs(), "the kinematic reference of the hand motion alone"))
