@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from pathlib import Path
@@ -12,6 +11,7 @@ import typer
 
 from t2r_toolkit.cli.output import emit_json, table
 from t2r_toolkit.cli.record import record
+from t2r_toolkit.jsonio import dumps
 from t2r_toolkit.plugins import get_plugins
 
 if TYPE_CHECKING:
@@ -125,7 +125,7 @@ def probe(
             first = first if got else last
             got += 1
             if as_json:
-                sys.stdout.write(json.dumps(frame_to_json(frame)) + "\n")
+                sys.stdout.write(dumps(frame_to_json(frame)) + "\n")
                 sys.stdout.flush()
     typer.echo(summary(driver.uri, got, last - first, driver.stats, stopped), err=as_json)
     if got == 0:
