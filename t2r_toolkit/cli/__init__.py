@@ -116,7 +116,7 @@ def usage_message(exc: typer.TyperException) -> str:
     elif text.startswith("No such command") and "Did you mean" not in text and ctx is not None:
         name = text.split("'")[1] if text.count("'") >= 2 else ""
         commands = sorted(ctx.command.list_commands(ctx))
-        close = difflib.get_close_matches(name, commands, n=3, cutoff=0.5)
+        close = difflib.get_close_matches(name, commands, n=3, cutoff=0.6)  # as typer does for subcommands
         text = text.rstrip(".") + (f"; did you mean {' or '.join(map(repr, close))}?" if close
                                    else f"; commands: {', '.join(commands)}")
     text = text.replace(". Did you mean", "; did you mean").replace("\n", " ").removesuffix(".")
