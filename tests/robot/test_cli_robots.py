@@ -8,13 +8,13 @@ import signal
 import subprocess
 import sys
 
-from conftest import run_t2r
+from conftest import t2r
 
 from t2r_toolkit.robot.base import open_robot
 
 
 def test_list_shows_the_driver_and_the_hands_with_a_robot():
-    result = run_t2r("robots", "list", only_builtins=True)
+    result = t2r("robots", "list", only_builtins=True)
     assert result.code == 0, result.err
     assert result.out.splitlines() == [
         "SCHEME     PLUGIN",
@@ -23,13 +23,13 @@ def test_list_shows_the_driver_and_the_hands_with_a_robot():
         "HAND        DRIVER     MOTORS     BAUD  MODE                    CURRENT mA",
         "leap_right  dynamixel      16  4000000  current_based_position         350",
     ]
-    plugins = json.loads(run_t2r("plugins", "--json", only_builtins=True).out)
+    plugins = json.loads(t2r("plugins", "--json", only_builtins=True).out)
     robots = next(p for p in plugins if p["name"] == "builtin.robots")
     assert robots["hooks"] == ["t2r_robots"] and robots["registers"] == ["robots:dynamixel"]
 
 
 def test_probe_reads_every_motor_and_names_a_missing_one(bus):
-    result = run_t2r("robots", "probe", f"dynamixel:{bus.address}", "--hand", "leap")
+    result = t2r("robots", "probe", f"dynamixel:{bus.address}", "--hand", "leap")
     assert result.code == 0, result.err
     lines = result.out.splitlines()
     assert lines[0].split() == ["ID", "JOINT", "MODEL", "FW", "MODE", "TORQUE", "TICKS", "ANGLE", "rad", "mA", "V",
@@ -38,7 +38,7 @@ def test_probe_reads_every_motor_and_names_a_missing_one(bus):
     assert len(lines) == 18 and lines[-1] == f"16/16 motors answered on dynamixel:{bus.address}"
     assert bus.writes == []  # a probe writes nothing
     bus.set_fault("silent", 14)
-    result = run_t2r("robots", "probe", f"dynamixel:{bus.address}")
+    result = t2r("robots", "probe", f"dynamixel:{bus.address}")
     assert result.code == 1
     assert result.err.strip() == (f"dynamixel:{bus.address}: motor(s) 14 did not answer a ping at 4000000 baud "
                                   "(15 of 16 answered; ids from leap_right.toml robot.ids)")
