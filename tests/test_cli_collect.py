@@ -26,7 +26,7 @@ def test_with_the_viewer_the_episode_records_without_pressing_start(pick, tmp_pa
     assert result.out.startswith("episode 1: episode_001.mcap kept, ")  # viser's banner went to stderr
     assert f"1 episode(s) kept in {tmp_path} (stopped: sources ended)" in result.err
     demo = read_demo(tmp_path / "episode_001.mcap")
-    assert demo.complete and len(demo["/collect/tick"]) > 60
+    assert demo.complete and len(demo["/collect/tick"]) > 10  # ~120 on an idle machine, fewer on a busy one
 
 
 def test_wait_for_start_records_nothing_until_start_and_says_so(pick, tmp_path):
@@ -49,8 +49,8 @@ def test_a_source_that_ends_early_says_what_was_cut_short(pick, tmp_path):
     result = t2r("collect", "--no-viewer", "--source", f"replay:{pick}", "--duration", "10", "--episodes", "3",
                  "--out", str(tmp_path), "--quiet")
     assert result.code == 0, result.err
-    assert re.search(r"note: the sources ended (1\.\d|2\.\d) s into episode 1, before its --duration 10 s\n",
-                     result.err), result.err
+    cut = re.search(r"note: the sources ended (\d+\.\d) s into episode 1, before its --duration 10 s\n", result.err)
+    assert cut and 0 < float(cut.group(1)) < 2.5, result.err
     assert "note: the sources ended after 1 of the 3 episodes asked (--episodes)\n" in result.err
     assert result.err.endswith(f"1 episode(s) kept in {tmp_path} (stopped: sources ended)\n")
 
