@@ -63,7 +63,7 @@ def test_the_object_aware_reference_presses_where_the_plain_one_opens_the_pinch(
     assert obj.ngeom == 1 and obj.geom_type[0] == mujoco.mjtGeom.mjGEOM_BOX
     np.testing.assert_allclose(obj.geom_size[0], 0.03, atol=0.01)  # the 6 cm cube, within the task's jitter
     spec = get_plugins().hands.get("leap")
-    plain = evaluate_demo(pick_demo, spec, mode="free")
+    plain = evaluate_demo(pick_demo, spec, mode="free", retargeter="kinematic")
     aware = evaluate_demo(pick_demo, spec, mode="free", retargeter="kinematic:contact")
     assert aware.completion == 1.0 and plain.completion < 0.5
     assert aware.preference.row()["recall_pct"] > plain.preference.row()["recall_pct"] + 20
@@ -106,7 +106,7 @@ def test_cli_prints_the_tables_and_writes_json_and_plots(tmp_path, pick_demo):
     result = t2r("eval", str(pick_demo), "--hand", "leap", "--out", str(out), "--plot")
     assert result.code == 0, result.err
     lines = result.out.splitlines()
-    assert lines[0] == "Preference alignment on leap_right (kinematic, tracked): reconstructed vs human touch"
+    assert lines[0] == "Preference alignment on leap_right (kinematic:contact, tracked): reconstructed vs human touch"
     assert lines[1].split() == ["DEMO", "FRAMES", "F1", "%", "ONSET", "ms", "FPR", "%", "PREC", "%", "REC", "%",
                                 "COMPL", "%", "OBJ", "ERR", "%"]
     assert lines[2].startswith("pick ")

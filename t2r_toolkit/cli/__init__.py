@@ -47,8 +47,19 @@ def _root(
 
 def build_app() -> typer.Typer:
     """The ``t2r`` Typer app: the built-in commands, then each plugin's (a plugin whose hook fails is skipped)."""
-    from t2r_toolkit.cli import (collect, demo, evaluation, export, hands, plugins, retarget, robots, sensors, tasks,
-                                 teach)
+    from t2r_toolkit.cli import (
+        collect,
+        demo,
+        evaluation,
+        export,
+        hands,
+        plugins,
+        retarget,
+        robots,
+        sensors,
+        tasks,
+        teach,
+    )
     from t2r_toolkit.plugins import get_plugins
 
     app = typer.Typer(name="t2r", help=HELP, no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)

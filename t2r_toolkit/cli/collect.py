@@ -23,6 +23,7 @@ import typer
 
 from t2r_toolkit.cli.output import emit_json, stdout_to_stderr
 from t2r_toolkit.errors import T2RError
+from t2r_toolkit.retarget import DEFAULT as DEFAULT_RETARGETER
 
 if TYPE_CHECKING:
     from t2r_toolkit.collect import Collector, EpisodeSummary
@@ -36,9 +37,9 @@ def collect(
     source: Annotated[list[str] | None, typer.Option(
         "--source", help="Sensor driver URI (repeat to fuse several); default synthetic:pick (the simulated "
                          "demonstrator).")] = None,
-    retargeter: Annotated[str, typer.Option(help="Registered retargeter: kinematic (the hand motion alone) or "
-                                                 "kinematic:contact (object-aware: fingertips the human holds on the "
-                                                 "tracked object are put on it).")] = "kinematic",
+    retargeter: Annotated[str, typer.Option(help="Registered retargeter: kinematic:contact (object-aware: "
+                                                 "fingertips the human holds on the tracked object are put on it) "
+                                                 "or kinematic (the hand motion alone).")] = DEFAULT_RETARGETER,
     task: Annotated[str | None, typer.Option(help="Task scene; default: the one the sources name.")] = None,
     object_name: Annotated[str | None, typer.Option("--object", help="Object of the task.")] = None,
     seed: Annotated[int | None, typer.Option(help="Scene seed; default: the sources' seed, else 0.")] = None,

@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from t2r_toolkit.cli.output import emit_json, stdout_to_stderr, table
+from t2r_toolkit.retarget import DEFAULT as DEFAULT_RETARGETER
 
 
 def _fmt(x, digits: int = 1) -> str:
@@ -18,9 +19,9 @@ def _fmt(x, digits: int = 1) -> str:
 def eval_command(
     demos: Annotated[list[Path], typer.Argument(help="Demonstration files (.mcap).")],
     hand: Annotated[str, typer.Option("--hand", help="Hand name or alias.")] = "leap",
-    retargeter: Annotated[str, typer.Option("--retargeter", help="kinematic (the hand motion alone), "
-                                            "kinematic:contact (object-aware: tips the human holds on the object are "
-                                            "put on it) or teacher:RUN.")] = "kinematic",
+    retargeter: Annotated[str, typer.Option("--retargeter", help="kinematic:contact (object-aware: tips the "
+                                            "human holds on the object are put on it), kinematic (the hand motion "
+                                            "alone), teacher:RUN or a plugin's.")] = DEFAULT_RETARGETER,
     mode: Annotated[str, typer.Option("--mode", help="tracked (object on its tracked pose) or free (physics).")]
     = "tracked",
     rate: Annotated[float, typer.Option("--rate", min=1.0, help="Evaluation rate [Hz].")] = 30.0,

@@ -11,6 +11,7 @@ from typing import Annotated, Any
 import typer
 
 from t2r_toolkit.cli.output import emit_json, table
+from t2r_toolkit.retarget import DEFAULT as DEFAULT_RETARGETER
 
 app = typer.Typer(help="Real robot hands: list, probe, emulate.", no_args_is_help=True)
 
@@ -177,7 +178,7 @@ def replay(
     robot: Annotated[str, typer.Option("--robot", help="Robot URI, e.g. dynamixel:/dev/ttyUSB0.")],
     hand: Annotated[str, typer.Option("--hand", help="Hand name or alias.")] = "leap",
     retargeter: Annotated[str, typer.Option("--retargeter", help="A registered retargeter (kinematic, "
-                                            "kinematic:contact, a plugin's).")] = "kinematic",
+                                            "kinematic:contact, a plugin's).")] = DEFAULT_RETARGETER,
     speed: Annotated[float, typer.Option("--speed", min=0.01, max=4.0, help="Playback speed (0.5: half speed).")]
     = 1.0,
     start: Annotated[float, typer.Option("--start", min=0.0, help="Skip this many seconds of the demonstration.")]

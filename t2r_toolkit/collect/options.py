@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from t2r_toolkit.retarget import DEFAULT as DEFAULT_RETARGETER
 from t2r_toolkit.sensors.base import Driver
 from t2r_toolkit.types import HandMotionFrame, ObjectPoseFrame, TaxelFrame
 
@@ -28,7 +29,7 @@ class CollectOptions:
     hands: tuple[str, ...] = ("leap",)
     sources: tuple[str | Driver, ...] = (DEFAULT_SOURCE,)
     """Driver URIs (or opened-or-not `Driver` objects); ``replay:`` sources are restamped to the live clock."""
-    retargeter: str = "kinematic"
+    retargeter: str = DEFAULT_RETARGETER
     task: str | None = None
     """The task scene (table, object); default: the one the sources' metadata names."""
     object: str | None = None

@@ -2,9 +2,9 @@
 
 Per demonstration (all streams resampled onto one clock at ``rate_hz``):
 
-1. retarget the human hand motion with any registered retargeter (`t2r_toolkit.retarget.registry`): ``kinematic``
-   (the default; the hand motion alone), ``kinematic:contact`` (object-aware), a teacher (``teacher:RUN``), a
-   plugin's; it gets what its `Needs` ask for (object pose and geometry, the human's touch, history);
+1. retarget the human hand motion with any registered retargeter (`t2r_toolkit.retarget.registry`):
+   ``kinematic:contact`` (the default; object-aware), ``kinematic`` (the hand motion alone), a teacher
+   (``teacher:RUN``), a plugin's; it gets what its `Needs` ask for (object pose and geometry, the human's touch, history);
 2. rebuild the demonstration's task scene (``task``, ``object``, ``seed`` in its metadata) and reconstruct the
    robot contacts ``c_R`` (tracked: the object on its tracked pose; free: the object by physics);
 3. *preference alignment*: ``c_R`` against the human's binarised touch aligned to the hand's regions;
@@ -27,6 +27,7 @@ from t2r_toolkit.demo.prepare import prepare, zero_order_hold
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.eval.metrics import ContactEvaluation, aggregate, evaluate_contacts, object_motion_error
 from t2r_toolkit.hands.spec import HandSpec
+from t2r_toolkit.retarget import DEFAULT as DEFAULT_RETARGETER
 from t2r_toolkit.retarget.offline import run_retargeter
 from t2r_toolkit.retarget.registry import build_retargeter, retargeter_needs
 from t2r_toolkit.sensors.robot_tactile import robot_contacts
@@ -101,7 +102,8 @@ def _real_contacts(demo: Demo, spec: HandSpec, t: np.ndarray) -> np.ndarray | No
         raise T2RError(f"{demo.path or 'demo'}: the real robot's touch: {exc}") from None
 
 
-def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = "kinematic", mode: Mode = "tracked",
+def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = DEFAULT_RETARGETER,
+                  mode: Mode = "tracked",
                   rate_hz: float = DEFAULT_RATE_HZ, threshold: float = CONTACT_THRESHOLD_N,
                   progress: Callable[[int, int], None] | None = None) -> DemoEvaluation:
     """Evaluate one demonstration on one hand with the registered retargeter ``retargeter``."""

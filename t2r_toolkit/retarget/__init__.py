@@ -1,10 +1,16 @@
 """Retargeters: human hand motion -> robot joint targets, frame by frame (streaming) or over a whole demonstration.
 
-    retargeter = KinematicRetargeter("leap")              # or get_plugins()["retargeters"].get("kinematic")
-    target = retargeter.push(hand_frame)                  # RobotTarget: q, base_pose, timing, status
-    result = retarget_demo(read_demo("grasp.mcap"), "leap")   # RetargetResult: (T, dof) q, (T, 7) base poses, ...
+- `contract`: what a retargeter declares (`Needs`), receives (`Observation`) and returns (`RobotTarget`,
+  `RetargetResult`); `registry`: every stage obtains one by name (`build_retargeter`); `kinematic`: the mink IK of
+  `t2r_toolkit.reference` behind the input guards and a low-pass (``kinematic``, ``kinematic:contact``);
+  `offline`: a whole demonstration through any retargeter (`run_retargeter`); `remote`: one in its own process.
 
-The kinematic retargeter is the mink IK of `t2r_toolkit.reference` behind the input guards of
-`t2r_toolkit.reference.guards` and a first-order low-pass on its targets (keypoints and wrist pose, so the output
-stays inside the limits and collision-free). A learned student implements the same `Retargeter` protocol.
+    retargeter = build_retargeter("kinematic:contact", spec, geometry=task_object_geometry(build))
+    target = retargeter.push(Observation(t, hand=frame, object_pose=pose))
+    result = run_retargeter(retargeter, prepare("grasp.mcap"))   # RetargetResult: (T, dof) q, (T, 6) q_base, ...
 """
+
+DEFAULT = "kinematic:contact"
+"""The retargeter `t2r collect`, `t2r eval`, `t2r replay` and `t2r export` use unless told otherwise: the best measured
+one that ships (object-aware: on the README's synthetic pick, F1 against the human's touch 65 % vs 3 % for
+``kinematic``, the hand motion alone). A distilled student that beats it on held-out demonstrations replaces it."""

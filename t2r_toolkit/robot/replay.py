@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from t2r_toolkit.errors import T2RError
+from t2r_toolkit.retarget import DEFAULT as DEFAULT_RETARGETER
 
 if TYPE_CHECKING:
     from t2r_toolkit.demo import Demo
@@ -62,7 +63,7 @@ class ReplayPlan:
         return self.q[k] + a * (self.q[k + 1] - self.q[k])
 
 
-def plan_replay(demo: Demo, spec: HandSpec, retargeter: str = "kinematic", *, start_s: float = 0.0,
+def plan_replay(demo: Demo, spec: HandSpec, retargeter: str = DEFAULT_RETARGETER, *, start_s: float = 0.0,
                 duration_s: float | None = None, rate_hz: float | None = None,
                 progress: Callable[[int, int], None] | None = None) -> ReplayPlan:
     """The trajectory of ``demo`` on ``spec`` by the registered retargeter ``retargeter``, cut to

@@ -98,7 +98,7 @@ def test_replay_cli_prints_tracking_and_records_touch(demo_path, bus, tmp_path):
                          "--duration", "1", "--speed", "2", "--tactile", f"fsr:{fsr}", "--out", str(out))
     assert result.code == 0, result.err
     lines = result.out.splitlines()
-    assert lines[0].startswith("plan: ") and "of pick_cube_pinch_1.mcap (kinematic), played at speed 2" in lines[0]
+    assert lines[0].startswith("plan: ") and "of pick_cube_pinch_1.mcap (kinematic:contact), played at speed 2" in lines[0]
     assert lines[1] == (f"leap_right on dynamixel:{bus.address}: 16 motors answered, torque on "
                         "(current_based_position, current limit 350 mA, control 100 Hz)")
     assert lines[2].startswith("approach: ") and "bus cycles (0 failed" in lines[2]
