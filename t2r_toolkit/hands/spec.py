@@ -14,7 +14,7 @@ import numpy as np
 from pydantic import Field, PrivateAttr, field_validator, model_validator
 
 from t2r_toolkit.config import StrictModel, read_toml, validate
-from t2r_toolkit.robot.config import RobotConfig
+from t2r_toolkit.hands.robot_section import RobotConfig
 
 HUMAN_REGIONS = ("T1", "T2", "T3", "T4", "T5", "P1", "P2", "P3", "P4")
 """Semantic human tactile regions: fingertips thumb..little (T1-T5), palm quadrants (P1-P4)."""
@@ -177,7 +177,7 @@ class HandSpec(StrictModel):
     retarget: Retarget = Retarget()
     collision: Collision = Collision()
     robot: RobotConfig | None = None
-    """The real hand's motors (`t2r_toolkit.robot.config`); None: the hand is simulated only."""
+    """The real hand's motors (`t2r_toolkit.hands.robot_section`); None: the hand is simulated only."""
 
     _file: Path = PrivateAttr(default=Path("<memory>"))
 

@@ -255,7 +255,7 @@ class Task(ABC):
     def cameras(self, instance: TaskInstance) -> tuple[Camera, ...]:
         """The cameras robot frames of ``instance`` are rendered from when a recording has none (its first is
         the default); override to place your own. The base: one ``front`` camera on the operator's side."""
-        return (default_camera(instance),)
+        return (default_camera(instance.object.pose_world[:3]),)
 
     def instruction(self, object: str | None = None) -> str:
         """The task as one sentence for language-conditioned policies (a dataset's task text): the description,

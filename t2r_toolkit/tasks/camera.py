@@ -7,7 +7,7 @@ axis); pixel coordinates from the top-left pixel's centre, u right, v down; intr
     uv, depth = cam.project(points_world)       # (N, 2) [px], (N,) [m] along the optical axis
     small = cam.resized(160)                    # the same view at 160 x 120
 
-`default_camera(instance)` is the base `Task.cameras`: one camera named ``front`` on the operator's side of the
+`default_camera(object_position)` is the base `Task.cameras`: one camera named ``front`` on the operator's side of the
 table (-x, see the world frame in `t2r_toolkit.tasks.base`), looking down at the object from 35 degrees.
 """
 
@@ -16,14 +16,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from t2r_toolkit.errors import T2RError
-
-if TYPE_CHECKING:
-    from t2r_toolkit.tasks.base import TaskInstance
 
 DEFAULT_WIDTH, DEFAULT_HEIGHT = 320, 240
 DEFAULT_FOVY_DEG = 50.0
@@ -117,9 +113,10 @@ class Camera:
         return uv, z
 
 
-def default_camera(instance: TaskInstance, *, width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT) -> Camera:
-    """The ``front`` camera of a task instance: from the operator's side (-x), looking at the object's start."""
-    x, y, z = (float(v) for v in instance.object.pose_world[:3])
+def default_camera(object_position, *, width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT) -> Camera:
+    """The ``front`` camera of a task instance whose object starts at ``object_position`` (3,) [m, world]: from the
+    operator's side (-x), looking at it."""
+    x, y, z = (float(v) for v in object_position[:3])
     target = np.array([x, y, z + FRONT_TARGET_HEIGHT_M])
     elevation = math.radians(FRONT_ELEVATION_DEG)
     eye = target + FRONT_DISTANCE_M * np.array([-math.cos(elevation), 0.0, math.sin(elevation)])
