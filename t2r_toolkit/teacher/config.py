@@ -41,12 +41,15 @@ class RewardConfig(StrictModel):
     """w_p [1/m^2]: a 5 cm object position error costs 1."""
     rotation_weight: Positive = 4.0
     """w_r [1/rad^2]: a 0.5 rad object rotation error costs 1."""
-    position_error_cap: Positive = 0.2
-    """[m] the position error saturates here (-16 per step): an object 20 cm off is lost either way, and a reset
-    that starts the hand inside the object can fling it metres away; unbounded, one such env's squared error
-    outweighs a whole batch."""
-    rotation_error_cap: Positive = 1.5708
-    """[rad] (90°) the same for rotation (-9.9 per step)."""
+    position_error_cap: Positive = 0.05
+    """[m] the position error saturates here, at the curriculum's tolerance (`CurriculumConfig.position_tolerance`,
+    -1 per step): an object further off is out of control either way, and a reset that starts the hand inside
+    the object can fling it metres away; unbounded, one such env's squared error outweighs a whole batch.
+    Measured on synthetic pick (docs/teacher.md, "the error caps"): at 20 cm (-16 per step) the value loss had a
+    median of 1,105 and the checkpoints collapsed between saves; at 5 cm it was 15. Runs written before kept
+    their 0.2 (the manifest has every setting)."""
+    rotation_error_cap: Positive = 0.52
+    """[rad] (30°, the curriculum's rotation tolerance) the same for rotation (-1.08 per step)."""
     transition_weight: NonNeg = 0.5
     """λΔ: weight of the contact-transition term D(Δc_H, Δc_R) against the state term D(c_H, c_R)."""
     contact_threshold: Positive = CONTACT_THRESHOLD_N
@@ -99,6 +102,10 @@ class CurriculumConfig(StrictModel):
     the lift (49 % of the demonstrations) even for the successful one."""
     rotation_tolerance: Positive = 0.52
     """[rad] (30°) the same for rotation."""
+    extra_iterations: Annotated[int, Field(ge=0)] = 0
+    """After ``TeacherConfig.iterations``, train on (a checkpoint interval at a time) while some demonstration's
+    T_f < T, for at most this many more iterations. 0: stop at ``iterations`` wherever T_f is (a fixed budget, as
+    the ablations compare variants); the run's manifest records each demonstration's final T_f / T either way."""
     prefix_starts: Annotated[float, Field(ge=0, le=1)] = 0.5
     """Share of episode starts drawn inside the free prefix (the rest anywhere), while it is shorter than the whole
     trajectory: uniform starts would rarely run through a short prefix, so T_f would hardly ever be judged."""

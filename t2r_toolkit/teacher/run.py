@@ -27,7 +27,7 @@ from t2r_toolkit.teacher.config import TeacherConfig
 from t2r_toolkit.teacher.data import TeacherData
 
 FORMAT = "t2r.teacher/v1"
-RESUMABLE = ("iterations",)
+RESUMABLE = ("iterations", "curriculum.extra_iterations")
 """Settings a resumed run may change: only how long it trains."""
 
 

@@ -52,6 +52,9 @@ class _Binding:
     progress: Callable[[IterationReport], None] | None
     start: int
     t0: float
+    total: int
+    completed: int = -1
+    """The last iteration whose update finished (-1: none in this call)."""
 
 
 class RunWriter(LogWriter):
@@ -67,8 +70,18 @@ class RunWriter(LogWriter):
         self._row: dict[str, float] = {}
 
     @classmethod
-    def bind(cls, run: Path, env: TeacherEnv, progress, start: int) -> None:
-        cls._bound[str(Path(run).resolve())] = _Binding(env, progress, start, time.monotonic())
+    def bind(cls, run: Path, env: TeacherEnv, progress, start: int, total: int) -> None:
+        key = str(Path(run).resolve())
+        old = cls._bound.get(key)
+        binding = _Binding(env, progress, start, time.monotonic(), int(total))
+        if old is not None:  # a new stretch of the same training call: keep its clock and its count
+            binding.t0, binding.completed = old.t0, old.completed
+        cls._bound[key] = binding
+
+    @classmethod
+    def completed(cls, run: Path) -> int:
+        b = cls._bound.get(str(Path(run).resolve()))
+        return -1 if b is None else b.completed
 
     @classmethod
     def unbind(cls, run: Path) -> None:
@@ -87,9 +100,11 @@ class RunWriter(LogWriter):
         self._row[tag] = float(scalar_value)
         if tag == "Perf/learning_time":  # the last scalar rsl-rl always logs in an iteration
             b = self._binding
+            if b is not None:
+                b.completed = self._it
             if b is not None and b.progress is not None:
                 done = self._it - b.start + 1
-                b.progress(IterationReport(self._it, self.total, dict(self._row),
+                b.progress(IterationReport(self._it, b.total, dict(self._row),
                                            (time.monotonic() - b.t0) / max(done, 1)))
 
     def _flush(self) -> None:
@@ -128,6 +143,12 @@ class TrainResult:
     """The last iteration's scalars."""
     wall_s: float
     env_steps: int
+    """Env steps of this call."""
+    free_fraction: tuple[float, ...] = ()
+    """Each demonstration's T_f / T at the end (1.0: all free)."""
+    stopped_by: str = "iterations"
+    """Why training ended: ``iterations`` (the budget, whatever T_f), ``curriculum complete`` (T_f = T everywhere
+    during the extra iterations) or ``extra iterations spent`` (the curriculum still unfinished)."""
 
 
 def input_hashes(files: Sequence[Path]) -> dict[str, str]:
@@ -169,6 +190,65 @@ def start_at_reference(actor: torch.nn.Module, gain: float = 0.01) -> None:
         head.bias.zero_()
 
 
+def curriculum_done(state: dict) -> bool:
+    """Whether a saved environment state (``model_<it>.env.json``) has every demonstration free (T_f = T)."""
+    cur = state["curriculum"]
+    return bool(np.all(np.asarray(cur["free_until"]) >= np.asarray(cur["lengths"]) - 1))
+
+
+def curriculum_progress(free_fraction, curves: list[dict], config: TeacherConfig, iterations: int) -> dict:
+    """The manifest's ``progress.curriculum``: final T_f / T per demonstration, whether (and at which iteration)
+    every one became free, and why training stopped."""
+    fractions = [round(float(f), 4) for f in free_fraction]
+    complete = bool(fractions) and min(fractions) >= 1.0
+    at = next((int(r["it"]) for r in curves if r.get("curriculum/free_fraction", 0.0) >= 1.0 - 1e-9), None)
+    if not config.curriculum.enabled:
+        stopped = "iterations"  # all free from the start
+    elif iterations > config.iterations:
+        stopped = "curriculum complete" if complete else "extra iterations spent"
+    else:
+        stopped = "iterations"
+    return {"enabled": config.curriculum.enabled, "free_fraction": fractions, "complete": complete,
+            "complete_at_iteration": at if config.curriculum.enabled else 0, "stopped_by": stopped}
+
+
+def last_checkpoint(run: RunFolder) -> tuple[int, Path | None, dict | None]:
+    """(iterations done, latest checkpoint, its environment state) of a run folder; (0, None, None) before the
+    first checkpoint."""
+    ckpts = run.checkpoints()
+    if not ckpts:
+        return 0, None, None
+    it, checkpoint = ckpts[-1]
+    state_path = RunFolder.env_state_path(checkpoint)
+    state = json.loads(state_path.read_text()) if state_path.is_file() else None
+    return it + 1, checkpoint, state
+
+
+def iterations_left(run: RunFolder, config: TeacherConfig) -> int:
+    """How many more iterations ``config`` asks of the run in ``run`` (0: finished): up to ``iterations``, then,
+    while its curriculum is unfinished, up to ``iterations + curriculum.extra_iterations``."""
+    if not run.exists():
+        return config.iterations
+    done, _, state = last_checkpoint(run)
+    if done < config.iterations:
+        return config.iterations - done
+    limit = config.iterations + (config.curriculum.extra_iterations if config.curriculum.enabled else 0)
+    if state is not None and not curriculum_done(state) and done < limit:
+        return limit - done
+    return 0
+
+
+def _resume_point(run: RunFolder) -> tuple[int, Path | None]:
+    """(iterations done, checkpoint) of a run to resume: its latest checkpoint, or a fresh start in the same folder
+    when it was stopped before its first one. Curve rows after the checkpoint (logged before an interruption)
+    are dropped, so the resumed iterations are not counted twice."""
+    done, checkpoint, _ = last_checkpoint(run)
+    rows = [r for r in run.curves() if int(r["it"]) < done]
+    if run.curves_path.is_file():
+        run.curves_path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return done, checkpoint
+
+
 def train(spec: HandSpec, data: TeacherData, config: TeacherConfig, out: str | Path, *, resume: bool = False,
           progress: Callable[[IterationReport], None] | None = None) -> TrainResult:
     """Train (or resume) the teacher on ``data`` into the run folder ``out``."""
@@ -178,19 +258,22 @@ def train(spec: HandSpec, data: TeacherData, config: TeacherConfig, out: str | P
 
     run = RunFolder(out)
     if resume:
-        manifest = run.manifest()
-        done = int(manifest.get("progress", {}).get("iterations_done", 0))
-        checkpoint = run.latest_checkpoint()
+        run.manifest()  # a run folder (RunError otherwise)
+        done, checkpoint = _resume_point(run)
     else:
         _check_new(run)
         run.path.mkdir(parents=True, exist_ok=True)
         run.write_manifest(new_manifest(data, config))
         data.save(run.data_path)
         done, checkpoint = 0, None
+    state = json.loads(RunFolder.env_state_path(checkpoint).read_text()) if checkpoint is not None else None
+    limit = config.iterations + (config.curriculum.extra_iterations if config.curriculum.enabled else 0)
+    extending = done >= config.iterations and state is not None and not curriculum_done(state) and done < limit
     remaining = config.iterations - done
-    if remaining <= 0:
-        raise RunError(f"{run.path} has already trained {done} iterations (settings ask for {config.iterations}): "
-                       f"pass --iterations N with N > {done} to train on")
+    if remaining <= 0 and not extending:
+        raise RunError(f"{run.path} has already trained {done} iterations (settings ask for {config.iterations}"
+                       + (f", the curriculum is complete" if state is not None and curriculum_done(state) else "")
+                       + f"): pass --iterations N with N > {done} to train on")
     torch.manual_seed(config.seed)
     np.random.seed(config.seed)
     env = TeacherEnv(spec, data, config)
@@ -203,28 +286,41 @@ def train(spec: HandSpec, data: TeacherData, config: TeacherConfig, out: str | P
         runner = OnPolicyRunner(env, cfg, log_dir=str(run.path), device=config.device)
         if checkpoint is not None:
             runner.load(str(checkpoint), map_location=config.device)
-            state = json.loads(RunFolder.env_state_path(checkpoint).read_text())
             env.load_state_dict(state)
             steps0 = env.steps
             runner.current_learning_iteration = done  # rsl-rl would repeat the saved iteration's index
         else:
             start_at_reference(runner.alg.actor)
-        RunWriter.bind(run.path, env, progress, done)
+        RunWriter.bind(run.path, env, progress, done, max(config.iterations, done + 1))
         try:
-            runner.learn(remaining, init_at_random_ep_len=config.env.random_start)
+            if remaining > 0:
+                runner.learn(remaining, init_at_random_ep_len=config.env.random_start)
+                runner.current_learning_iteration += 1
+            while not env.curriculum.done and runner.current_learning_iteration < limit:
+                # the curriculum is unfinished: on, one checkpoint interval at a time
+                chunk = min(config.ppo.save_interval, limit - runner.current_learning_iteration)
+                RunWriter.bind(run.path, env, progress, done, runner.current_learning_iteration + chunk)
+                runner.learn(chunk, init_at_random_ep_len=False)
+                runner.current_learning_iteration += 1
         except KeyboardInterrupt:
-            runner.save(str(run.path / f"model_{runner.current_learning_iteration}.pt"))
+            last = RunWriter.completed(run.path)
+            if last >= done:  # keep what this call trained (an iteration cut short is not saved)
+                runner.save(str(run.path / f"model_{last}.pt"))
             raise
         finally:
             RunWriter.unbind(run.path)
     wall = time.monotonic() - t0
-    manifest = run.manifest()
-    manifest["progress"]["wall_s"] = round(float(manifest["progress"].get("wall_s", 0.0)) + wall, 2)
-    run.write_manifest(manifest)
     curves = run.curves()
+    ckpts = run.checkpoints()
+    total = ckpts[-1][0] + 1
+    manifest = run.manifest()
+    progress_ = manifest["progress"]
+    progress_["wall_s"] = round(float(progress_.get("wall_s", 0.0)) + wall, 2)
+    progress_["curriculum"] = curriculum_progress(env.curriculum.fraction, curves, config, total)
+    run.write_manifest(manifest)
     curves_png(run.png_path, {f"{data.object} ({config.preset})": curves},
                title=f"teacher {data.task}/{data.object} on {data.hand}: reward terms per step, mean over envs")
-    last = run.checkpoints()[-1][1]
-    return TrainResult(run=run.path, object=data.object, iterations=config.iterations, checkpoint=last,
-                       last=curves[-1] if curves else {}, wall_s=wall,
-                       env_steps=(env.steps - steps0) * env.num_envs)
+    return TrainResult(run=run.path, object=data.object, iterations=total, checkpoint=ckpts[-1][1],
+                       last=curves[-1] if curves else {}, wall_s=wall, env_steps=(env.steps - steps0) * env.num_envs,
+                       free_fraction=tuple(progress_["curriculum"]["free_fraction"]),
+                       stopped_by=progress_["curriculum"]["stopped_by"])

@@ -161,3 +161,52 @@ def test_the_code_hash_covers_the_code_that_shapes_a_teachers_results(tmp_path, 
     assert run.code_sha256() == before
     (copy / "collect" / "view.py").write_bytes(b"# the live view does not shape a teacher\n")
     assert run.code_sha256() == before
+
+
+def test_a_fixed_budget_records_where_the_curriculum_stopped(trained):
+    run = trained[0]
+    cur = RunFolder(run).manifest()["progress"]["curriculum"]
+    assert cur["enabled"] and cur["stopped_by"] == "iterations" and len(cur["free_fraction"]) == 2
+    assert trained[2].free_fraction == tuple(cur["free_fraction"]) and trained[2].stopped_by == "iterations"
+    assert cur["complete"] == (min(cur["free_fraction"]) >= 1.0)
+
+
+def _quick_curriculum(**changes):
+    """The tiny preset with a curriculum that advances after every counted segment, by half a demonstration."""
+    cfg = preset("tiny", iterations=1)
+    return cfg.changed(curriculum={"initial": 0.1, "step": 0.5, "window": 1, "success_rate": 0.5,
+                                   "min_free_frames": 1, **changes})
+
+
+def test_extra_iterations_train_on_until_the_curriculum_is_complete(tmp_path):
+    """A still hand and a resting cube: every free segment is controlled, so T_f reaches T within a few iterations
+    of the 20 extra ones allowed, and training stops there."""
+    config = _quick_curriculum(extra_iterations=20)
+    result = train(leap(), data(reference("still", T=12)), config, tmp_path / "run")
+    cur = RunFolder(tmp_path / "run").manifest()["progress"]["curriculum"]
+    assert cur["complete"] and cur["free_fraction"] == [1.0] and cur["stopped_by"] == "curriculum complete"
+    assert 1 < result.iterations < 21 and result.stopped_by == "curriculum complete"
+    assert cur["complete_at_iteration"] is not None and cur["complete_at_iteration"] < result.iterations
+    assert [row["it"] for row in RunFolder(tmp_path / "run").curves()] == list(range(result.iterations))
+
+
+def test_extra_iterations_end_and_say_so_when_the_curriculum_cannot_finish(tmp_path):
+    config = _quick_curriculum(extra_iterations=2, position_tolerance=1e-9)  # no segment is ever controlled
+    result = train(leap(), data(reference("still", T=12)), config, tmp_path / "run")
+    cur = RunFolder(tmp_path / "run").manifest()["progress"]["curriculum"]
+    assert result.iterations == 3 and cur["stopped_by"] == "extra iterations spent" and not cur["complete"]
+    assert cur["free_fraction"][0] < 1.0 and cur["complete_at_iteration"] is None
+    with pytest.raises(RunError, match="already trained 3 iterations"):
+        train(leap(), RunFolder(tmp_path / "run").data(), config, tmp_path / "run", resume=True)
+
+
+def test_the_error_caps_are_the_curriculum_tolerances():
+    """Adopted default (docs/teacher.md, the error caps): the object error saturates where the curriculum stops
+    calling the object controlled."""
+    from t2r_toolkit.teacher.config import CurriculumConfig, RewardConfig
+
+    for name in ("paper", "cpu", "tiny"):
+        cfg = preset(name)
+        assert cfg.reward.position_error_cap == cfg.curriculum.position_tolerance == 0.05
+        assert cfg.reward.rotation_error_cap == cfg.curriculum.rotation_tolerance == 0.52
+    assert RewardConfig().position_error_cap == CurriculumConfig().position_tolerance
