@@ -70,6 +70,13 @@ class Teacher:
             raise T2RError(f"{path}: no such teacher checkpoint")
         return cls(folder, _hand(manifest["hand"]), folder.data(), folder.config(), path)
 
+    def at(self, checkpoint: str | Path) -> Teacher:
+        """The same run's teacher at another checkpoint (its data and settings shared, its actor loaded)."""
+        path = Path(checkpoint)
+        if not path.is_file():
+            raise T2RError(f"{path}: no such teacher checkpoint")
+        return Teacher(self.run, self.spec, self.data, self.config, path)
+
     def _actor(self, env: TeacherEnv):
         from rsl_rl.models import MLPModel
 

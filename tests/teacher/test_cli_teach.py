@@ -94,3 +94,19 @@ def test_demonstrations_of_another_object_or_hand_are_refused(demos, tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(TeacherDataError, match=r"empty: no demonstrations \(\*.mcap\) in this folder"):
         teacher_data_from_demos(tmp_path / "empty", leap())
+
+
+def test_without_a_gpu_teach_defaults_to_the_cpu_preset_and_says_so(demos, tmp_path):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU: the default is the paper preset")
+    out = tmp_path / "run"
+    r = t2r("teach", "--hand", "leap", "--task", "pick", "--demos", str(demos), "--out", str(out), "--iterations", "1")
+    assert r.code == 0, r.err
+    assert "no GPU (torch.cuda.is_available() is False): using the cpu preset" in r.err
+    settings = json.loads((out / "manifest.json").read_text())["settings"]
+    assert settings["preset"] == "cpu" and settings["env"]["num_envs"] == 32
+    assert "T_f/T " in r.out  # where the curriculum ended
+    missing = t2r("teach", "--hand", "leap", "--demos", str(demos))
+    assert missing.code == 2 and "t2r teach needs --task, --out (or --fleet FLEET.toml)" in missing.err
