@@ -17,12 +17,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from t2r_toolkit.config import StrictModel, read_toml, validate
 
 Positive = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]
+Fraction = Annotated[float, Field(ge=0, le=1)]
 
 
 class ClockConfig(StrictModel):
@@ -72,6 +73,85 @@ class GloveNoiseConfig(StrictModel):
     """[deg] noise of the glove's IMU orientation."""
 
 
+class GloveFlawsConfig(StrictModel):
+    """The real glove's read-out flaws, drawn per taxel for each demonstration (`t2r_toolkit.synth.human.flaws`).
+    Defaults: the order of what textile piezoresistive gloves show (see docs/synthetic-demonstrator.md)."""
+
+    enabled: bool = True
+    """False: the glove reads the simulated contacts with only its rest offsets and flicker (`GloveNoiseConfig`)."""
+    noise_spread: Annotated[float, Field(ge=0, lt=1)] = 0.5
+    """Each taxel's read noise is the glove file's ``noise_counts`` times U(1 - spread, 1 + spread)."""
+    drift_counts_per_s: NonNeg = 0.3
+    """Each taxel's rest level drifts at a rate drawn in +-this [counts/s] (creep, temperature): after the
+    calibration window the rest-calibrated baseline is off by up to a few counts."""
+    activation_force_n: NonNeg = 0.3
+    """[N] a taxel reads nothing below its activation force, drawn in [0.5, 1.5] x this: light contacts are missed."""
+    gain_spread: NonNeg = 0.3
+    """Each taxel's sensitivity is the glove file's ``newton_per_count`` divided by exp(N(0, spread^2)): the
+    layout's one threshold per group is too high for some taxels and too low for others (calibration offsets)."""
+    crosstalk: Annotated[float, Field(ge=0, le=0.5)] = 0.12
+    """Fraction of a loaded taxel's counts that its neighbours in the grid (same row or column) read too."""
+    settle_offset_counts: NonNeg = 1.5
+    """When the hand starts moving after the rest, the glove settles on it: each taxel's rest level shifts by
+    U(-this, +this) [counts], which the calibration on the rest does not see."""
+    flex_counts_per_rad: NonNeg = 0.8
+    """[counts/rad] a finger's taxels read this much per radian of the finger's summed flexion (the textile
+    stretched over the knuckles), touching or not."""
+
+
+class TouchBehaviourConfig(StrictModel):
+    """How the person touches where the hand's geometry does not tell (`t2r_toolkit.synth.behaviour`): drawn per
+    demonstration from its seed and recorded in its metadata (``human_touch``)."""
+
+    enabled: bool = True
+    """False: the scripted hand touches exactly as its grasp style says."""
+    side_contact_probability: Fraction = 0.25
+    """Per grasping finger: the person touches with the side of the finger, not its pad."""
+    side_roll_deg: tuple[Annotated[float, Field(ge=0, le=120)], Annotated[float, Field(ge=0, le=120)]] = (50.0, 90.0)
+    """[deg] how far round the finger such a contact sits, drawn in this range (the glove's side columns sit at
+    35°): the scripted hand has no finger roll, so the glove reads the contact as the rolled finger feels it."""
+    resting_finger_probability: Fraction = 0.5
+    """The finger next to the grasping ones curls with the grasp and rests near the object without touching it."""
+    resting_gap_m: tuple[Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)]] = (0.003, 0.012)
+    """[m] the resting finger's gap to the object, drawn in this range (the object-aware reference pulls a fingertip
+    within 15 mm fully onto the object)."""
+    palm_rest_probability: Fraction = 0.5
+    """After letting go, the person lays the heel of the hand on the object for a moment (steadying it); scripted
+    for pick, rotate and wipe."""
+    palm_rest_force_n: Positive = 1.0
+    """[N] the palm's push on the object that ends the descent."""
+    palm_rest_s: Positive = 0.5
+    """[s] how long the palm rests there."""
+
+    @model_validator(mode="after")
+    def _ranges(self):
+        for name in ("side_roll_deg", "resting_gap_m"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ValueError(f"{name}: the range ({lo}, {hi}) must be (low, high)")
+        return self
+
+
+class HumanTouchConfig(StrictModel):
+    """A human touch that disagrees with the geometry as real touch does: the glove's flaws and the person's own
+    ways of touching."""
+
+    enabled: bool = True
+    """False: both off (the glove reads the simulated contacts, the scripted hand touches as its style says)."""
+    glove: GloveFlawsConfig = GloveFlawsConfig()
+    behaviour: TouchBehaviourConfig = TouchBehaviourConfig()
+
+    @property
+    def flaws(self) -> GloveFlawsConfig | None:
+        """The glove flaws to draw (None: off)."""
+        return self.glove if self.enabled and self.glove.enabled else None
+
+    @property
+    def behaviours(self) -> TouchBehaviourConfig | None:
+        """The behaviours to draw (None: off)."""
+        return self.behaviour if self.enabled and self.behaviour.enabled else None
+
+
 class AssistConfig(StrictModel):
     """The weak virtual controller that helps an object along its intended path while the hand touches it
     (DexMachina-style): a PD wrench at the object's centre of mass, bounded, logged per control step."""
@@ -112,6 +192,8 @@ class SynthConfig(StrictModel):
     hand_noise: HandMotionNoise = HandMotionNoise()
     object_noise: ObjectPoseNoise = ObjectPoseNoise()
     glove_noise: GloveNoiseConfig = GloveNoiseConfig()
+    touch: HumanTouchConfig = HumanTouchConfig()
+    """The glove's flaws and the person's ways of touching (``[touch] enabled = false``: neither)."""
     assist: AssistConfig = AssistConfig()
     control_hz: Positive = 100.0
     """Rate of the scripted human's commands (the physics steps at the scene's 2 ms)."""

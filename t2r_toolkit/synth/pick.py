@@ -74,6 +74,7 @@ def snap_to_faces(direction: np.ndarray, axes: np.ndarray | None) -> np.ndarray:
 class PickScript(Script):
     task = "pick"
     styles = ("pinch", "tripod", "power")
+    palm_rest = True
 
     def __init__(self, inst, style, params, side, rng):
         super().__init__(inst, style, params, side, rng)
@@ -151,5 +152,6 @@ class PickScript(Script):
                               phase="place")
         yield from human.hold(0.15)
         yield from human.release(plan, 0.4)
+        yield from human.palm_rest()
         yield from human.move(self._offset(human.T, 0.08 * self.approach_dir), 0.6, phase="retreat")
         yield from human.hold(0.4, phase="rest")

@@ -30,6 +30,7 @@ from t2r_toolkit.synth.scripts import Demonstrator, Script, Steps
 class RotateScript(Script):
     task = "rotate"
     styles = ("pinch", "tripod")
+    palm_rest = True
 
     def __init__(self, inst, style, params, side, rng):
         super().__init__(inst, style, params, side, rng)
@@ -74,6 +75,7 @@ class RotateScript(Script):
         T_down[2, 3] -= self.lift - 0.004
         yield from human.move(T_down, 0.7, phase="place")
         yield from human.release(plan, 0.4)
+        yield from human.palm_rest()
         T_up = human.T.copy()
         T_up[2, 3] += 0.07
         yield from human.move(T_up, 0.6, phase="retreat")

@@ -31,9 +31,11 @@ from t2r_toolkit.errors import T2RError, UnknownNameError
 from t2r_toolkit.geometry import quat_from_matrix
 from t2r_toolkit.sim.scene import new_scene
 from t2r_toolkit.synth.assist import Assist, AssistLog
+from t2r_toolkit.synth.behaviour import TouchPlan
 from t2r_toolkit.synth.catalog import get_script
 from t2r_toolkit.synth.config import SynthConfig
-from t2r_toolkit.synth.human import HumanHandParams, attach_human_hand
+from t2r_toolkit.synth.human import GloveReader, HumanHandParams, attach_human_hand
+from t2r_toolkit.synth.human.flaws import GloveFlaws
 from t2r_toolkit.synth.motion import unwrap_angles
 from t2r_toolkit.synth.scripts import Demonstrator
 from t2r_toolkit.synth.streams import DeviceClock, GloveSim, ManusSim, TrackerSim
@@ -72,6 +74,9 @@ class Attempt:
     assist: AssistLog = field(repr=False)
     phases: list[tuple[str, float]] = field(repr=False)
     """(phase, start time [s]) in order."""
+    touch: dict = field(default_factory=dict, repr=False)
+    """The human touch model of this attempt: the glove's drawn flaws and the person's touch plan and its outcome
+    (the metadata's ``human_touch``)."""
 
 
 @dataclass(frozen=True)
@@ -143,9 +148,12 @@ def run_attempt(task: str, *, object: str | None, style: str, seed: int, attempt
     scene = new_scene()
     inst = get_task(task).build(scene, object=object, seed=seed, randomize=True)
     params = HumanHandParams.from_seed(seed if person is None else person)
-    streams = np.random.SeedSequence([seed, attempt, 7] + ([variant] if variant else [])).spawn(7)
+    # streams 0-6 as before the touch model (so a demonstration with it turned off is the one it was); 7-8 draw
+    # the person's touch and the glove's flaws
+    streams = np.random.SeedSequence([seed, attempt, 7] + ([variant] if variant else [])).spawn(9)
     rng = [np.random.default_rng(s) for s in streams]
     script = get_script(task)(inst, style, params, side, rng[0])
+    plan = TouchPlan.draw(script.style, config.touch.behaviours, rng[7], palm_rest=script.palm_rest)
     T0 = script.start()
     hand = attach_human_hand(scene, params, side=side, prefix=PREFIX, pos=T0[:3, 3], quat=quat_from_matrix(mount(T0)))
     model = scene.compile()
@@ -158,7 +166,10 @@ def run_attempt(task: str, *, object: str | None, style: str, seed: int, attempt
     mujoco.mj_forward(model, data)
 
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, inst.object_body)
-    glove = GloveSim(hand, config.glove_noise, rng[1])
+    flaws_cfg = config.touch.flaws
+    reader = GloveReader(hand)
+    flaws = GloveFlaws.draw(reader, flaws_cfg, rng[8], settle_s=config.rest_s) if flaws_cfg is not None else None
+    glove = GloveSim(hand, config.glove_noise, rng[1], flaws=flaws, side_roll=plan.rolls_rad())
     devices = [(DeviceClock(config.hand_motion, rng[2], host_epoch), ManusSim(hand, config.hand_noise, rng[3])),
                (DeviceClock(config.glove, rng[4], host_epoch), glove),
                (DeviceClock(config.object_pose, rng[5], host_epoch),
@@ -168,7 +179,8 @@ def run_attempt(task: str, *, object: str | None, style: str, seed: int, attempt
     dt_control = 1.0 / config.control_hz
     substeps = max(1, round(dt_control / model.opt.timestep))
     human = Demonstrator(hand, glove.reader, model, data, body, T_start=T0, q_start=q_open,
-                         dt=substeps * model.opt.timestep, speed=speed, timing_jitter=config.timing_jitter, rng=rng[0])
+                         dt=substeps * model.opt.timestep, speed=speed, timing_jitter=config.timing_jitter, rng=rng[0],
+                         plan=plan)
     helped = config.assist.enabled and (script.needs_assist or (attempt > 0 and config.assist.on_retry))
     frames: list[Frame] = []
     phases: list[tuple[str, float]] = []
@@ -208,9 +220,12 @@ def run_attempt(task: str, *, object: str | None, style: str, seed: int, attempt
         failure = f"the grasp was not a {style}: the {', '.join(human.missed)} never touched the object"
     elif failure is None and script.style.palm and not human.palm_touched:
         failure = f"the grasp was not a {style}: the palm never touched the object"
+    touch = {"enabled": config.touch.enabled, "glove": None if flaws is None else flaws.summary(),
+             "behaviour": human.touch_summary() if config.touch.behaviours is not None else None}
     return Attempt(completion=float(tracker.completion()), failure=failure, stage=tracker.stage,
                    details={k: float(v) for k, v in tracker.details().items()}, duration_s=float(data.time),
-                   wall_s=time.perf_counter() - wall0, assisted=helped, frames=frames, assist=assist_log, phases=phases)
+                   wall_s=time.perf_counter() - wall0, assisted=helped, frames=frames, assist=assist_log, phases=phases,
+                   touch=touch)
 
 
 def synthesize(task: str, *, object: str | None = None, style: str | None = None, seed: int = 0, variant: int = 0,
@@ -278,6 +293,7 @@ def metadata(task, object_name, style, speed, factor, seed, side, person, attemp
         "assistance": trial.assist.summary(config.assist, trial.assisted),
         "completion": trial.completion, "stage": trial.stage, "task_details": trial.details,
         "phases": [[name, round(t, 3)] for name, t in trial.phases],
+        "human_touch": trial.touch,
         "synthetic": True, "generator": "t2r_toolkit.synth",
         "rates_hz": {"hand_motion": config.hand_motion.rate_hz, "glove": config.glove.rate_hz,
                      "object_pose": config.object_pose.rate_hz},

@@ -28,6 +28,7 @@ import numpy as np
 
 from t2r_toolkit.errors import UnknownNameError
 from t2r_toolkit.synth.assist import AssistGoal
+from t2r_toolkit.synth.behaviour import RestingFinger, TouchPlan
 from t2r_toolkit.synth.grasping import GraspPlan
 from t2r_toolkit.synth.human import FINGERS, GRASPS, GloveReader, GraspCloser, HumanHand, HumanHandParams
 from t2r_toolkit.synth.motion import interpolate, min_jerk, rotation
@@ -40,6 +41,15 @@ _DISTAL = np.array([3, 6, 9, 12, 15])
 """The distal phalanges in `HumanHand.body_ids`, thumb..little."""
 STALL_FORCE = 4.0
 """[N] a closing finger stops advancing when all its segments together press this hard on the object."""
+PALM_REST_TILT = np.radians(30.0)
+"""[rad] a resting palm comes down with its little-finger edge first: laid flat, the scripted hand's thenar (the
+thumb's metacarpal, which carries no taxel) met the object before the palm."""
+PALM_REST_AT = (0.35, 0.5)
+"""Where on the palm the object is aimed at: (towards the little finger, fraction of the palm width from the
+midline; along the palm, fraction of the wrist -> middle-knuckle length)."""
+PALM_REST_HAND = np.r_[-0.2, -0.38, -0.12, -0.2, np.zeros(16)]
+"""[rad] the hand laid on the object: fingers straight, the thumb drawn back and its tip bent up (each joint 0.05
+rad inside its limit): a straight thumb hangs below the palm and met the table first."""
 
 
 class Demonstrator:
@@ -47,7 +57,7 @@ class Demonstrator:
 
     def __init__(self, hand: HumanHand, reader: GloveReader, model: mujoco.MjModel, data: mujoco.MjData,
                  object_body: int, *, T_start: np.ndarray, q_start: np.ndarray, dt: float, speed: float,
-                 timing_jitter: float, rng: np.random.Generator):
+                 timing_jitter: float, rng: np.random.Generator, plan: TouchPlan | None = None):
         self.hand, self.reader, self.model, self.data = hand, reader, model, data
         self.object_body = object_body
         self.dt, self.speed, self.timing_jitter, self.rng = dt, speed, timing_jitter, rng
@@ -65,6 +75,12 @@ class Demonstrator:
         self.palm_touched = False
         """Whether the palm pressed on the object while a grasp held it."""
         self._touched = np.zeros(len(FINGERS), bool)
+        self.plan = TouchPlan() if plan is None else plan
+        """The person's own ways of touching in this demonstration (`t2r_toolkit.synth.behaviour`)."""
+        self.resting = (RestingFinger(model, hand, self.plan.resting_finger, self.plan.resting_gap_m, object_body)
+                        if self.plan.resting_finger else None)
+        self.palm_log: dict | None = None
+        """What the palm rest did (None: there was none)."""
 
     # -- state ------------------------------------------------------------------------------------
     @property
@@ -95,7 +111,7 @@ class Demonstrator:
     def _fingers(self) -> None:
         if self.closer is not None:
             # a finger stops when its tip touches the object (not the table or the board it slides along) ...
-            on_object = self._object_forces()
+            on_object = self.object_forces()
             tips = on_object[_DISTAL]
             # ... or presses hard with any segment on anything (a wrapping thumb meets the object with its base
             # first and would otherwise keep pushing until it reaches its closed posture)
@@ -106,6 +122,10 @@ class Demonstrator:
             whole = np.bincount(_FINGER_OF_BODY, weights=body, minlength=6)[: len(tips)]
             tips = np.where(whole >= STALL_FORCE, np.maximum(tips, self.closer.touch), tips)
             self.q = self.closer.update(tips, self.dt)
+            if self.resting is not None:
+                k = FINGERS.index(self.resting.finger)
+                touching = bool(np.bincount(_FINGER_OF_BODY, weights=on_object, minlength=6)[k] > 0)
+                self.q = self.resting.update(self.q, self.data, touching, self.dt)
 
     def move(self, T_goal: np.ndarray, seconds: float, *, fingers: np.ndarray | None = None,
              phase: str | None = None, exact: bool = False) -> Steps:
@@ -167,7 +187,65 @@ class Demonstrator:
         self.assist = None
         yield from self.move(self.T, seconds, fingers=plan.style.preshape, phase="release")
 
-    def _object_forces(self) -> np.ndarray:
+    def palm_rest(self, *, max_travel: float = 0.1, speed: float = 0.03, clearance: float = 0.08) -> Steps:
+        """If the plan has one: lay the heel of the open hand on the object (which the hand has let go of) for a
+        moment, then lift it 5 cm. The hand rises 6 cm clear of the object, opens flat (the thumb drawn back),
+        moves over the object (``clearance`` [m] above its centre, palm down with its little-finger edge
+        `PALM_REST_TILT` lower) and comes straight down at ``speed`` [m/s] until the palm (or the thenar)
+        presses on the object with the plan's force; it stops short when any other part of the hand presses on
+        anything (the table, the board) with twice that, or after ``max_travel`` [m]."""
+        if not self.plan.palm_rest:
+            return
+        force, seconds = self.plan.palm_force_n, self.plan.palm_seconds
+        self.phase = "palm rest"
+        self.closer = None
+        up = self.T.copy()
+        up[2, 3] += 0.06
+        yield from self.move(up, 0.4, phase="palm rest")
+        yield from self.move(self.T, 0.3, fingers=self.hand.clip(PALM_REST_HAND))
+        p, sign = self.hand.params, (1.0 if self.hand.side == "right" else -1.0)
+        local = p.scale * np.array([p.palm_palmar_offset + p.palm_thickness / 2,
+                                    -sign * PALM_REST_AT[0] * p.palm_width, PALM_REST_AT[1] * p.mcp[1][2]])
+        R = self.T[:3, :3]
+        down = np.array([0.0, 0.0, -1.0])
+        axis = np.cross(R[:, 0], down)
+        n = float(np.linalg.norm(axis))
+        R = (rotation(axis / n, float(np.arctan2(n, R[:, 0] @ down))) @ R) if n > 1e-9 else R
+        R = R @ rotation(np.array([0.0, 0.0, 1.0]), sign * PALM_REST_TILT)  # the palm normal towards the thumb
+        above = self.data.xpos[self.object_body] + np.array([0.0, 0.0, clearance])
+        T_over = np.eye(4)
+        T_over[:3, :3], T_over[:3, 3] = R, above - R @ local
+        yield from self.move(T_over, 0.6)
+        travelled, f, other = 0.0, np.zeros(len(_FINGER_OF_BODY)), 0.0
+        while travelled < max_travel:
+            T = self.T.copy()
+            T[2, 3] -= speed * self.dt
+            self.T = T
+            travelled += speed * self.dt
+            yield
+            f = self.object_forces()
+            anything = self.reader.body_forces(self.data)  # the hand on anything but itself
+            other = float(max(anything[2:].max(), anything[:2].sum() - f[:2].sum()))
+            if f[0] + f[1] >= force or other >= 2 * force:
+                break
+        self.palm_log = {"palm_force_n": round(float(f[0]), 3), "thenar_force_n": round(float(f[1]), 3),
+                         "other_force_n": round(other, 3), "descent_mm": round(1000 * travelled, 1),
+                         "touched": bool(f[0] + f[1] >= force)}
+        yield from self.hold(seconds)
+        T = self.T.copy()
+        T[2, 3] += 0.05
+        yield from self.move(T, 0.4, phase="retreat")
+
+    def touch_summary(self) -> dict:
+        """The plan and what came of it, for the demonstration's metadata (``human_touch.behaviour``)."""
+        out = self.plan.as_metadata()
+        if self.resting is not None:
+            out["resting"] = self.resting.summary()
+        if self.palm_log is not None:
+            out["palm"] = self.palm_log
+        return out
+
+    def object_forces(self) -> np.ndarray:
         """(16,) [N] contact normal force of the manipulated body on each hand body (``hand.body_ids`` order)."""
         _, force, row, other = self.reader.contacts(self.data, objects_only=True)
         on = self.model.geom_bodyid[other] == self.object_body
@@ -192,6 +270,9 @@ class Script(ABC):
     """The grasp styles this script can demonstrate with (the first is the default)."""
     needs_assist: ClassVar[bool] = False
     """Whether the script relies on the virtual controller from its first attempt (see `AssistConfig`)."""
+    palm_rest: ClassVar[bool] = False
+    """Whether the script lays the palm on the object after letting go when the touch plan says so
+    (`Demonstrator.palm_rest`)."""
 
     def __init__(self, inst: TaskInstance, style: str, params: HumanHandParams, side: str,
                  rng: np.random.Generator):

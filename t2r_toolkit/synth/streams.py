@@ -4,8 +4,9 @@
   receive time (sample time + latency + jitter, kept increasing) and, for devices that stamp their samples, a
   device time on the device's own epoch;
 - `ManusSim` -> `HandMotionFrame` (wrist pose and 21 keypoints in the operator frame, noisy; no device clock);
-- `GloveSim` -> `TaxelFrame` (the Juqiao glove: taxel counts with per-taxel rest offsets and flicker, bend
-  sensors, the IMU quaternion; no device clock);
+- `GloveSim` -> `TaxelFrame` (the Juqiao glove: taxel counts with per-taxel rest offsets and flicker, and, unless
+  turned off, a real glove's flaws (`t2r_toolkit.synth.human.flaws`); bend sensors, the IMU quaternion; no device
+  clock);
 - `TrackerSim` -> `ObjectPoseFrame` (FoundationPose: ``T_world_obj`` with per-frame jitter and a calibration
   offset, stamped by the camera).
 
@@ -21,6 +22,7 @@ import numpy as np
 
 from t2r_toolkit.synth.config import ClockConfig, GloveNoiseConfig, HandMotionNoise, ObjectPoseNoise
 from t2r_toolkit.synth.human import GloveNoise, GloveReader, HumanHand
+from t2r_toolkit.synth.human.flaws import GloveFlaws
 from t2r_toolkit.synth.motion import matrix_to_pose
 from t2r_toolkit.types import HandMotionFrame, ObjectPoseFrame, TaxelFrame
 
@@ -89,16 +91,23 @@ class ManusSim:
 
 
 class GloveSim:
-    """The Juqiao glove worn by the simulated hand."""
+    """The Juqiao glove worn by the simulated hand; with ``flaws`` (`GloveFlaws`) it reads like a real one."""
 
-    def __init__(self, hand: HumanHand, cfg: GloveNoiseConfig, rng: np.random.Generator):
+    def __init__(self, hand: HumanHand, cfg: GloveNoiseConfig, rng: np.random.Generator, *,
+                 flaws: GloveFlaws | None = None, side_roll: np.ndarray | None = None):
         self.reader = GloveReader(hand)
         self.cfg, self.rng, self.hand = cfg, rng, hand
         self.noise = GloveNoise.sample(self.reader, rng) if cfg.noise else GloveNoise.none(self.reader)
+        self.flaws = flaws
+        if side_roll is not None:
+            self.reader.side_roll = np.asarray(side_roll, float)
         self.sensor_type = SENSOR_TYPE[hand.side]
 
     def sample(self, data: mujoco.MjData, t_device: float, t_host: float) -> TaxelFrame:
-        taxels = self.reader.read(data, self.rng, self.noise)
+        if self.flaws is None:
+            taxels = self.reader.read(data, self.rng, self.noise)
+        else:
+            taxels = self.reader.read(data, self.rng, self.noise, flaws=self.flaws)
         R = _small_rotation(self.rng, math.radians(self.cfg.imu_sigma_deg)) @ data.xmat[self.hand.palm_body_id].reshape(3, 3)
         imu = np.zeros(4)
         mujoco.mju_mat2Quat(imu, R.reshape(9))

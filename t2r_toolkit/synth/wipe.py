@@ -37,6 +37,7 @@ LANE_OVERLAP = 0.012
 class WipeScript(Script):
     task = "wipe"
     styles = ("tripod", "pinch")
+    palm_rest = True
     needs_assist = True
 
     def __init__(self, inst, style, params, side, rng):
@@ -132,6 +133,7 @@ class WipeScript(Script):
         T[2, 3] -= 0.04 - self.press - 0.002
         yield from human.move(T, 0.5, phase="place")
         yield from human.release(plan, 0.4)
+        yield from human.palm_rest()
         T = human.T.copy()
         T[2, 3] += 0.07
         yield from human.move(T, 0.6, phase="retreat")

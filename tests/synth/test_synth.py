@@ -114,11 +114,15 @@ def test_each_stream_has_its_own_clock(demos):
     assert starts[-1] - starts[0] > 0.0  # the devices start out of phase
 
 
-def test_styles_leave_different_touch(demos):
-    """A pinch touches with the thumb and index pads only; a power grasp with every finger and the palm."""
+def test_styles_leave_different_touch(tmp_path):
+    """A pinch touches with the thumb and index pads only; a power grasp with every finger and the palm (the style's
+    own pattern: the human touch model, which adds the person's ways and the glove's flaws, is off)."""
     fractions = {}
+    off = SynthConfig.model_validate({"touch": {"enabled": False}})
     for case in ("pick", "pick-power"):
-        _, demo = demos(case)
+        task, obj, style = CASES[case]
+        demo = read_demo(synthesize(task, object=obj, style=style, seed=SEED, config=off, path=tmp_path / f"{case}.mcap",
+                                    host_epoch=EPOCH).path)
         touch = human_touch(demo)
         fractions[case] = dict(zip(touch.layout.region_names, touch.contact.mean(axis=0)))
     pinch, power = fractions["pick"], fractions["pick-power"]

@@ -24,6 +24,9 @@ import numpy as np
 from t2r_toolkit.synth.human.glove import FINGERS, Glove, load_glove
 from t2r_toolkit.synth.human.hand import HumanHand
 
+SIDE_FADE_M = 0.002
+"""[m] of skin past a finger's outermost taxel column over which a side contact's reading fades (Gaussian sigma,
+about a third of the taxel pitch): 15° past the column on a 7 mm phalanx keeps 70 % of the force, 50° past 2 %."""
 PARTS = (*FINGERS, "palm")
 """`GloveReader.part_forces` order: the five fingers, then the palm."""
 
@@ -103,7 +106,12 @@ class GloveReader:
         names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)[len(hand.prefix):] for b in bodies]
         self._body_part = np.array([part_of[n] for n in names], np.intp)  # hand body row -> PARTS index
         self._distal_rows = np.array([names.index(f"{f}_distal") for f in FINGERS], np.intp)
+        self._body_ids = np.asarray(bodies, np.intp)
         self._elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+        self._columns = np.deg2rad([glove.thumb_rows.column_angle_deg] + [glove.finger_rows.column_angle_deg] * 4)
+        self.side_roll = np.zeros(len(FINGERS))
+        """(5,) [rad] per finger, thumb..little: how far round the phalanx from its pad the person's contacts sit
+        (0: on the pad). Set by the synthetic demonstrator's touch behaviour (`side_contacts`)."""
 
     # -- contacts -----------------------------------------------------------------------------------
     def contacts(self, data: mujoco.MjData, *, objects_only: bool = False):
@@ -149,12 +157,37 @@ class GloveReader:
         return np.maximum(out, 0.0)
 
     # -- readings -----------------------------------------------------------------------------------
+    def side_contacts(self, pos: np.ndarray, force: np.ndarray, row: np.ndarray, data: mujoco.MjData
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """Contacts as a person touching with the side of a finger feels them: on each finger with a `side_roll`,
+        the contact point turned about its phalanx's axis by that angle, and its force faded beyond the outermost
+        taxel column (a Gaussian of the arc length past it, `SIDE_FADE_M`): far round the side, no taxel is under
+        the skin that touches. (pos (E, 3) [m], force (E,) [N]) -> the same, changed."""
+        part = self._body_part[row]
+        rolled = (part < len(FINGERS)) & (self.side_roll[np.minimum(part, len(FINGERS) - 1)] != 0.0)
+        if not rolled.any():
+            return pos, force
+        pos, force = pos.copy(), force.copy()
+        for e in np.flatnonzero(rolled):
+            b = self._body_ids[row[e]]
+            origin, R = data.xpos[b], data.xmat[b].reshape(3, 3)
+            local = R.T @ (pos[e] - origin)
+            a = self.side_roll[part[e]]
+            c, s_ = np.cos(a), np.sin(a)
+            x, y = c * local[0] - s_ * local[1], s_ * local[0] + c * local[1]
+            local = np.array([x, y, local[2]])
+            beyond = max(0.0, abs(np.arctan2(y, x)) - self._columns[part[e]]) * np.hypot(x, y)  # [m] of arc
+            force[e] *= np.exp(-0.5 * (beyond / SIDE_FADE_M) ** 2)
+            pos[e] = origin + R @ local
+        return pos, force
+
     def taxel_forces(self, data: mujoco.MjData) -> np.ndarray:
         """(N,) [N] force felt by each taxel site, in ``hand.taxels`` order."""
         out = np.zeros(len(self._sites))
         pos, force, row, _ = self.contacts(data)
         if len(force) == 0:
             return out
+        pos, force = self.side_contacts(pos, force, row, data)
         s = self.sensing
         sites = data.site_xpos[self._sites]  # (N, 3)
         R = data.xmat[self._site_body].reshape(-1, 3, 3)
@@ -196,10 +229,16 @@ class GloveReader:
         s = self.sensing
         return s.bend_rest_counts + s.bend_counts_per_rad * np.clip(self.hand.flexion(data), 0.0, None)
 
-    def read(self, data: mujoco.MjData, rng: np.random.Generator, noise: GloveNoise) -> np.ndarray:
+    def read(self, data: mujoco.MjData, rng: np.random.Generator, noise: GloveNoise, *, flaws=None) -> np.ndarray:
         """One glove frame ``(num_slots,)`` uint8: pressure taxels from the contacts, bend sensors from the
-        finger flexion, every other slot 0."""
-        frame = to_counts(self.forces(data), rng, noise, newton_per_count=self.sensing.newton_per_count)
+        finger flexion, every other slot 0. ``flaws`` (a `t2r_toolkit.synth.human.flaws.GloveFlaws`): the
+        pressure taxels read with a real glove's flaws."""
+        if flaws is None:
+            frame = to_counts(self.forces(data), rng, noise, newton_per_count=self.sensing.newton_per_count)
+        else:
+            counts = flaws.counts(self.forces(data), float(data.time), self.hand.flexion(data), rng, noise,
+                                  newton_per_count=self.sensing.newton_per_count)
+            frame = np.clip(np.rint(counts), 0, 255).astype(np.uint8)
         bend = self.bend(data)
         if self.sensing.bend_noise_counts > 0:
             bend = bend + rng.normal(0.0, self.sensing.bend_noise_counts, bend.shape)

@@ -155,6 +155,30 @@ def test_sphere_on_the_index_fingertip_lights_t2_only(side):
     assert contact.tolist() == [False, True] + [False] * 7
 
 
+def test_a_contact_with_the_side_of_the_finger_lands_on_the_side_column_and_fades_beyond_it():
+    """The person's finger roll (`GloveReader.side_roll`): the same pad contact, read as the rolled finger feels it."""
+    model, hand, data = _probe_scene("right")
+    reader = GloveReader(hand)
+    p = hand.params
+    _press(model, hand, data, "index_distal", [p.finger_radii[0][2], 0.0, 0.6 * p.finger_lengths[0][2]], depth=0.01)
+    layout = _layout("right")
+    t2 = layout.slot_index["T2"]
+    total = reader.contacts(data)[1].sum()
+    cols = {c: [t.slot - 1 for t in hand.taxels if t.part == "index" and t.row <= 2 and t.col == c] for c in (1, 2, 3)}
+    pad = reader.forces(data)
+    assert pad[t2].sum() == pytest.approx(total) and pad[cols[2]].sum() > pad[cols[1]].sum()
+    reader.side_roll[FINGERS.index("index")] = np.radians(45.0)  # just past the side column (35 deg)
+    side = reader.forces(data)
+    assert side[t2].sum() > 0.75 * total  # still felt, on one side column
+    assert max(side[cols[1]].sum(), side[cols[3]].sum()) > 1.3 * side[cols[2]].sum()  # the side column reads most
+    reader.side_roll[FINGERS.index("index")] = np.radians(90.0)  # on the side of the finger: no taxel under it
+    far = reader.forces(data)
+    assert far[t2].sum() < 0.05 * total
+    frame = reader.read(data, np.random.default_rng(1), GloveNoise.none(reader))
+    assert not (layout.region_values(frame.astype(float)) > 4.0)[1]  # T2 reads no contact
+    assert reader.contacts(data)[1].sum() == pytest.approx(total)  # the physics is unchanged: only the reading
+
+
 @pytest.mark.parametrize("cone", [mujoco.mjtCone.mjCONE_ELLIPTIC, mujoco.mjtCone.mjCONE_PYRAMIDAL])
 def test_kernel_conserves_force_of_several_contacts(cone):
     model, hand, data = _probe_scene("right", cone)
