@@ -1,23 +1,28 @@
-"""A small-scale reproduction of the paper's teacher results on synthetic pick, on this CPU.
+"""The paper's teacher ablations at a small scale, on this CPU: final checkpoints at a fixed budget, scored on held-out
+demonstrations, mean +- std over seeds.
 
-    python benchmarks/teacher_repro.py --out runs/repro [--demos DIR] [--iterations 300]
-                                       [--variants full no_tactile no_curriculum] [--eval-only]
+    python benchmarks/teacher_repro.py --out runs/repro                       # pick/cube and rotate/cube, cpu preset
+    python benchmarks/teacher_repro.py --out runs/repro --tasks pick:cube --seeds 0 1 2 --iterations 300
+    python benchmarks/teacher_repro.py --out runs/repro_dry --dry-run         # the whole pipeline in ~a minute
 
-1. demonstrations: ``--demos``, or ``t2r demo synth --task pick --object cube --seed 1 --count 4``;
-2. the baselines: the kinematic references replayed in free dynamics (``t2r eval --mode free``), from the hand
-   motion alone (``kinematic``) and object-aware (``kinematic:contact``, the reference the teachers learn on);
-3. one teacher per variant with the ``cpu`` preset: ``full`` (tactile reward + curriculum), ``no_tactile``
-   (λ2 = 0), ``no_curriculum`` (free dynamics from the start), ``no_tactile_no_curriculum`` (both: the tactile
-   ablation without the curriculum); a run folder that exists is resumed or reused;
-4. every teacher scored like the baseline (``t2r eval --retargeter teacher:RUN --mode free``): preference-alignment
-   F1 against the human's touch, object-motion error, completion;
-5. the curriculum comparison as in the paper's figure: each variant's checkpoints rolled out on the complete
-   demonstrations in free dynamics, mean episode reward (the full reward, λ2 = 1, for every variant) against
-   simulator steps.
+Per task and object:
 
-Writes ``benchmarks/results/teacher_repro.json`` and ``docs/teacher_curves.png`` (+ the same PNG in --out);
-``--task rotate --object cube`` (any task and object) writes ``teacher_repro_rotate_cube.json`` and
-``teacher_curves_rotate_cube.png`` beside them.
+1. demonstrations by ``t2r demo synth`` (the human touch model on, its defaults), split by seed: ``--train-seeds``
+   (1-4) to train on, ``--held-out-seeds`` (5-8) to score on; or ``--demos DIR --held-out DIR``;
+2. the baselines, replayed freely on the held-out demonstrations: the kinematic reference from the hand motion
+   alone (``kinematic``) and object-aware (``kinematic:contact``, what the teachers learn residuals on);
+3. the variants (`VARIANTS`), every one with the same preset and ``--iterations`` (so the same env steps; no
+   ``--until-free``): ``full`` (tactile reward + curriculum, object-aware reference), ``no_tactile`` (λ2 = 0),
+   ``no_curriculum`` (free dynamics from the start), ``hand_reference`` (full, on the hand-motion reference);
+   ``full`` and ``no_tactile`` for every ``--seeds`` (>= 3 for the reproduction), the others for the first;
+4. every run's *final* checkpoint scored like the baselines (``t2r eval --retargeter teacher:RUN --mode free``) on
+   the held-out demonstrations: no checkpoint is selected, so nothing reported was chosen on what it is
+   reported on; with each run's final T_f / T per training demonstration (where its curriculum stopped);
+5. per variant mean +- std over seeds (sample std, n - 1), and the seed-matched differences full - no_tactile.
+
+Writes ``benchmarks/results/teacher_ablation_<task>_<object>.json`` (``--results`` to write elsewhere; a dry run
+writes into ``--out``). A run folder that exists is resumed (or reused when complete): the script can be stopped
+and started again.
 """
 
 from __future__ import annotations
@@ -33,50 +38,77 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "results" / "teacher_repro.json"
-PNG = ROOT / "docs" / "teacher_curves.png"
-VARIANTS = {"full": {}, "no_tactile": {"no_tactile": True}, "no_curriculum": {"no_curriculum": True},
-            "no_tactile_no_curriculum": {"no_tactile": True, "no_curriculum": True}}
+RESULTS = ROOT / "benchmarks" / "results"
+VARIANTS = {
+    "full": {},
+    "no_tactile": {"no_tactile": True},
+    "no_curriculum": {"no_curriculum": True},
+    "hand_reference": {"reference": "kinematic"},
+}
+SEEDED = ("full", "no_tactile")
+"""Variants trained for every seed (the others for the first only)."""
+METRICS = (("f1_pct", ("preference", "f1_pct")), ("precision_pct", ("preference", "precision_pct")),
+           ("recall_pct", ("preference", "recall_pct")), ("onset_ms", ("preference", "onset_ms")),
+           ("object_error_pct", ("object_error_pct",)), ("completion_pct", ("completion_pct",)))
 
 
-def synth(out: Path, count: int, task: str = "pick", object: str = "cube") -> Path:
-    demos = out / "demos"
-    if not list(demos.glob("*.mcap")):
-        subprocess.run([sys.executable, "-m", "t2r_toolkit.cli", "demo", "synth", "--task", task, "--object", object,
-                        "--seed", "1", "--count", str(count), "--out", str(demos)], check=True)
-    return demos
+def synth(folder: Path, task: str, obj: str, seeds: list[int]) -> Path:
+    """``t2r demo synth`` one demonstration per seed into ``folder`` (kept when already there)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for seed in seeds:
+        if not list(folder.glob(f"{task}_{obj}_*_{seed}.mcap")):
+            subprocess.run([sys.executable, "-m", "t2r_toolkit.cli", "demo", "synth", "--task", task, "--object", obj,
+                            "--seed", str(seed), "--count", "1", "--out", str(folder)], check=True)
+    return folder
 
 
-def score(evaluations) -> dict:
-    from t2r_toolkit.eval.evaluate import summary_rows
+def score(files, spec, retargeter: str) -> dict:
+    """``t2r eval --mode free`` of ``retargeter`` on ``files``: pooled preference, object error, completion."""
+    from t2r_toolkit.eval.evaluate import evaluate_demo, summary_rows
 
-    rows = summary_rows(evaluations)
+    rows = summary_rows([evaluate_demo(f, spec, retargeter=retargeter, mode="free") for f in files])
     pooled = rows[-1]
     return {"preference": pooled["preference"], "object_error_pct": pooled["object_error_pct"],
             "completion_pct": pooled["completion_pct"], "success": pooled["success"],
-            "per_demo": [{"demo": r["demo"], "f1_pct": r["preference"]["f1_pct"], "object_error_pct":
-                          r["object_error_pct"], "completion_pct": r["completion_pct"]} for r in rows[:-1]]}
+            "per_demo": [{"demo": r["demo"], "f1_pct": r["preference"]["f1_pct"],
+                          "object_error_pct": r["object_error_pct"], "completion_pct": r["completion_pct"]}
+                         for r in (rows[:-1] if len(rows) > 1 else rows)]}
 
 
-def evaluate_all(files, spec, retargeter: str) -> dict:
-    from t2r_toolkit.eval.evaluate import evaluate_demo
+def pick(d: dict, path: tuple[str, ...]):
+    for key in path:
+        d = d[key]
+    return d
 
-    return score([evaluate_demo(f, spec, retargeter=retargeter, mode="free") for f in files])
+
+def mean_std(values: list[float | None]) -> dict:
+    v = np.array([x for x in values if x is not None], float)
+    return {"n": int(len(v)), "values": [float(x) for x in v],
+            "mean": float(v.mean()) if len(v) else None,
+            "std": float(v.std(ddof=1)) if len(v) > 1 else None}
 
 
-def train_variant(name: str, demos: Path, run: Path, iterations: int, seed: int, task: str = "pick") -> None:
-    from t2r_toolkit.plugins import get_plugins
-    from t2r_toolkit.teacher.config import preset
+def training_info(run: Path) -> dict:
     from t2r_toolkit.teacher.run import RunFolder
-    from t2r_toolkit.teacher.train import teach
 
-    spec = get_plugins().hands.get("leap")
-    config = preset("cpu", iterations=iterations, seed=seed, **VARIANTS[name])
+    m = RunFolder(run).manifest()
+    p, s = m["progress"], m["settings"]
+    return {"iterations": p["iterations_done"], "env_steps": p["env_steps"], "wall_s": p.get("wall_s"),
+            "curriculum": p.get("curriculum"), "free_fraction": p.get("free_fraction"),
+            "inputs": [i["name"] for i in m["inputs"]],
+            "settings": {"preset": s["preset"], "tactile": s["reward"]["tactile"],
+                         "curriculum": s["curriculum"]["enabled"], "reference": s["reference"], "seed": s["seed"],
+                         "position_error_cap": s["reward"]["position_error_cap"],
+                         "num_envs": s["env"]["num_envs"], "steps_per_env": s["ppo"]["num_steps_per_env"]}}
+
+
+def train_run(spec, data, run: Path, config, name: str) -> None:
+    from t2r_toolkit.teacher.run import RunFolder
+    from t2r_toolkit.teacher.train import iterations_left, train
+
     folder = RunFolder(run)
-    done = folder.manifest()["progress"]["iterations_done"] if folder.exists() else 0
-    if done >= iterations:
+    if folder.exists() and iterations_left(folder, config) == 0:
         return
-    t0 = time.monotonic()
 
     def progress(report):
         if (report.iteration + 1) % 10 == 0 or report.iteration + 1 == report.total:
@@ -85,150 +117,126 @@ def train_variant(name: str, demos: Path, run: Path, iterations: int, seed: int,
                   f"T_f {100 * s.get('curriculum/free_fraction', 0):.0f}% {report.seconds_per_iteration:.1f} s/it",
                   file=sys.stderr, flush=True)
 
-    teach(spec, demos, out=run, config=config, task=task, resume=folder.exists(), progress=progress)
-    print(f"[{name}] trained in {time.monotonic() - t0:.0f} s", file=sys.stderr)
+    train(spec, folder.data() if folder.exists() else data, config, run, resume=folder.exists(), progress=progress)
 
 
-def training_info(run: Path) -> dict:
-    """What the run folder's manifest says about its training."""
-    from t2r_toolkit.teacher.run import RunFolder
-
-    manifest = RunFolder(run).manifest()
-    settings = manifest["settings"]
-    return {"iterations": manifest["progress"]["iterations_done"], "env_steps": manifest["progress"]["env_steps"],
-            "wall_s": manifest["progress"]["wall_s"], "free_fraction": manifest["progress"].get("free_fraction"),
-            "settings": {"tactile": settings["reward"]["tactile"], "curriculum": settings["curriculum"]["enabled"],
-                         "num_envs": settings["env"]["num_envs"],
-                         "steps_per_env": settings["ppo"]["num_steps_per_env"]}}
+def runs_of(variants, seeds) -> list[tuple[str, int]]:
+    return [(v, s) for v in variants for s in (seeds if v in SEEDED else seeds[:1])]
 
 
-def checkpoint_curve(run: Path, reward_cfg) -> list[dict]:
-    """Mean episode reward of every checkpoint on the complete demonstrations, free dynamics, the full reward."""
-    from t2r_toolkit.teacher.policy import Teacher
-    from t2r_toolkit.teacher.run import RunFolder
-
-    folder = RunFolder(run)
-    out = []
-    for it, path in folder.checkpoints():
-        teacher = Teacher.load(run, path)
-        teacher.config = teacher.config.model_copy(update={"reward": reward_cfg})  # score every variant alike
-        rollouts = teacher.rollouts()
-        state = json.loads(RunFolder.env_state_path(path).read_text())
-        steps_per_it = teacher.config.env.num_envs * teacher.config.ppo.num_steps_per_env
-        out.append({"it": it, "env_steps": (it + 1) * steps_per_it,
-                    "episode_reward": float(np.mean([r.reward.sum() for r in rollouts])),
-                    "step_reward": float(np.mean([r.reward[1:].mean() for r in rollouts])),
-                    "free_fraction": float(np.mean(np.asarray(state["curriculum"]["free_until"])
-                                                   / (np.asarray(state["curriculum"]["lengths"]) - 1)))})
+def summarise(runs: dict) -> dict:
+    """Per variant mean +- std of every metric over its seeds; seed-matched full - no_tactile differences."""
+    out = {}
+    by_variant: dict[str, list[dict]] = {}
+    for info in runs.values():
+        by_variant.setdefault(info["variant"], []).append(info)
+    for variant, infos in by_variant.items():
+        infos.sort(key=lambda i: i["seed"])
+        out[variant] = {"seeds": [i["seed"] for i in infos],
+                        "env_steps": sorted({i["training"]["env_steps"] for i in infos}),
+                        **{m: mean_std([pick(i["held_out"], path) for i in infos]) for m, path in METRICS}}
+    full = {i["seed"]: i for i in by_variant.get("full", [])}
+    ablated = {i["seed"]: i for i in by_variant.get("no_tactile", [])}
+    pairs = sorted(full.keys() & ablated.keys())
+    diffs = {}
+    for m, path in METRICS:
+        values = [pick(full[s]["held_out"], path) - pick(ablated[s]["held_out"], path) for s in pairs
+                  if pick(full[s]["held_out"], path) is not None and pick(ablated[s]["held_out"], path) is not None]
+        diffs[m] = mean_std(values)
+    out["full_minus_no_tactile"] = {"seeds": pairs, **diffs}
     return out
 
 
-def zero_residual_reward(spec, files, demos) -> float:
-    """The kinematic reference's mean episode reward (zero residual, free dynamics, the full reward): the level a
-    teacher's checkpoint curve has to rise above."""
-    import torch
+def repro_task(args, task: str, obj: str, spec) -> dict:
+    from t2r_toolkit.teacher.config import preset
+    from t2r_toolkit.teacher.data import demo_files, teacher_data_from_demos
 
-    from t2r_toolkit.teacher.config import CurriculumConfig, preset
-    from t2r_toolkit.teacher.curriculum import GuidedToFree
-    from t2r_toolkit.teacher.data import TeacherData
-    from t2r_toolkit.teacher.env import TeacherEnv
+    base = args.out / f"{task}_{obj}"
+    train_dir = args.demos or synth(base / "demos" / "train", task, obj, args.train_seeds)
+    held_dir = args.held_out or synth(base / "demos" / "held_out", task, obj, args.held_out_seeds)
+    train_files, held_files = demo_files(train_dir), demo_files(held_dir)
+    results_path = args.results or (RESULTS / f"teacher_ablation_{task}_{obj}.json")
+    results = json.loads(results_path.read_text()) if results_path.is_file() else {}
+    results.update({"benchmark": "teacher_ablation", "task": task, "object": obj, "hand": spec.name,
+                    "preset": args.preset, "iterations": args.iterations, "cpu_count": os.cpu_count(),
+                    "train": [f.name for f in train_files], "held_out": [f.name for f in held_files],
+                    "protocol": "final checkpoint at a fixed budget (equal env steps), free dynamics, scored on the "
+                                "held-out demonstrations; no checkpoint selection"})
+    for key, retargeter in (("kinematic", "kinematic"), ("kinematic_contact", "kinematic:contact")):
+        if key not in results.get("baselines", {}) or not args.eval_only:
+            results.setdefault("baselines", {})[key] = score(held_files, spec, retargeter)
+            print(task, obj, retargeter, json.dumps(results["baselines"][key]["preference"]), file=sys.stderr)
+    data = {}
+    runs = results.setdefault("runs", {})
+    for variant, seed in runs_of(args.variants, args.seeds):
+        name = f"{variant}_s{seed}"
+        run = base / "runs" / name
+        config = preset(args.preset, iterations=args.iterations, seed=seed, **VARIANTS[variant])
+        if not args.eval_only:
+            if config.reference not in data and not (run / "manifest.json").is_file():
+                data[config.reference] = teacher_data_from_demos(train_files, spec, task=task, object=obj,
+                                                                 rate_hz=config.env.rate_hz,
+                                                                 reference=config.reference)
+            t0 = time.monotonic()
+            train_run(spec, data.get(config.reference), run, config, name)
+            print(f"[{name}] trained ({time.monotonic() - t0:.0f} s this call)", file=sys.stderr)
+        runs[name] = {"variant": variant, "seed": seed, "run": str(run), "training": training_info(run),
+                      "held_out": score(held_files, spec, f"teacher:{run}")}
+        print(name, json.dumps(runs[name]["held_out"]["preference"]), runs[name]["held_out"]["object_error_pct"],
+              file=sys.stderr)
+        results["summary"] = summarise(runs)
+        results_path.parent.mkdir(parents=True, exist_ok=True)
+        results_path.write_text(json.dumps(results, indent=2) + "\n")
+    steps = {info["training"]["env_steps"] for info in runs.values()}
+    results["equal_env_steps"] = len(steps) == 1
+    results["summary"] = summarise(runs)
+    results_path.write_text(json.dumps(results, indent=2) + "\n")
+    return results
 
-    cached = sorted(Path(demos).parent.glob("runs/*/teacher_data.npz"))
-    from t2r_toolkit.teacher.data import teacher_data_from_demos
 
-    data = TeacherData.load(cached[0]) if cached else teacher_data_from_demos(files, spec)
-    env = TeacherEnv(spec, data, preset("cpu"), num_envs=len(data.demos), random_start=False,
-                     curriculum=GuidedToFree(data.lengths, CurriculumConfig(enabled=False)))
-    total = np.zeros(env.num_envs)
-    for k in range(1, int(data.lengths.max())):
-        env.step(torch.zeros(env.num_envs, env.num_actions))
-        total += np.where(env.last.frame == k, env.last.reward, 0.0)
-    return float(total.mean())
-
-
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--demos", type=Path)
-    ap.add_argument("--count", type=int, default=4)
-    ap.add_argument("--task", default="pick")
-    ap.add_argument("--object", default="cube")
-    ap.add_argument("--iterations", type=int, default=300)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, required=True, help="folder for the demonstrations and the run folders")
+    ap.add_argument("--tasks", nargs="+", default=["pick:cube", "rotate:cube"], help="task:object ...")
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
-    ap.add_argument("--eval-only", action="store_true")
-    ap.add_argument("--tag", default="", help="suffix of the variants' names and run folders (e.g. _400)")
-    args = ap.parse_args()
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="training seeds (full, no_tactile)")
+    ap.add_argument("--iterations", type=int, default=300)
+    ap.add_argument("--preset", default="cpu")
+    ap.add_argument("--train-seeds", type=int, nargs="+", default=[1, 2, 3, 4])
+    ap.add_argument("--held-out-seeds", type=int, nargs="+", default=[5, 6, 7, 8])
+    ap.add_argument("--demos", type=Path, help="training demonstrations (one task; instead of synthesizing)")
+    ap.add_argument("--held-out", type=Path, help="held-out demonstrations (with --demos)")
+    ap.add_argument("--results", type=Path, help="the JSON to write (default: benchmarks/results/...)")
+    ap.add_argument("--eval-only", action="store_true", help="score the existing runs again, train nothing")
+    ap.add_argument("--dry-run", action="store_true",
+                    help="the tiny preset, 1 iteration, 1 training and 1 held-out demonstration, results in --out")
+    args = ap.parse_args(argv)
+    if (args.demos is None) != (args.held_out is None):
+        ap.error("--demos and --held-out go together")
+    if args.demos is not None and len(args.tasks) != 1:
+        ap.error("--demos/--held-out are one task's: give one --tasks entry")
+    if args.dry_run:
+        args.preset, args.iterations = "tiny", 1
+        args.train_seeds, args.held_out_seeds = args.train_seeds[:1], args.held_out_seeds[:1]
+        if args.results is None:
+            args.results = args.out / "teacher_ablation_dry.json"
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
 
     torch.set_num_threads(1)
     from t2r_toolkit.plugins import get_plugins
-    from t2r_toolkit.teacher.config import RewardConfig
-    from t2r_toolkit.teacher.data import demo_files
-    from t2r_toolkit.teacher.plots import curves_png
-    from t2r_toolkit.teacher.run import RunFolder
 
-    args.out.mkdir(parents=True, exist_ok=True)
-    demos = args.demos or synth(args.out, args.count, args.task, args.object)
-    results_path, png = RESULTS, PNG
-    if (args.task, args.object) != ("pick", "cube"):  # other tasks beside the pick results, not over them
-        suffix = f"_{args.task}_{args.object}"
-        results_path = RESULTS.with_name(f"teacher_repro{suffix}.json")
-        png = PNG.with_name(f"teacher_curves{suffix}.png")
-    files = demo_files(demos)
     spec = get_plugins().hands.get("leap")
-    results = json.loads(results_path.read_text()) if results_path.is_file() else {}
-    results.update({"benchmark": "teacher_repro", "task": args.task, "object": args.object, "hand": spec.name,
-                    "demos": [f.name for f in files], "preset": "cpu", "cpu_count": os.cpu_count()})
-    results.pop("iterations", None)
-    for key, retargeter in (("kinematic_free", "kinematic"), ("kinematic_contact_free", "kinematic:contact")):
-        if key not in results or not args.eval_only:
-            results[key] = evaluate_all(files, spec, retargeter)
-            print(retargeter, json.dumps(results[key]["preference"]), file=sys.stderr)
-    variants = results.setdefault("variants", {})
-    if "zero_residual_episode_reward" not in results or not args.eval_only:
-        results["zero_residual_episode_reward"] = zero_residual_reward(spec, files, demos)
-    for variant in args.variants:
-        name = variant + args.tag
-        run = args.out / "runs" / name
-        info = variants.get(name, {})
-        if not args.eval_only:
-            train_variant(variant, demos, run, args.iterations, args.seed, args.task)
-        info["training"] = training_info(run)
-        info["teacher_free"] = evaluate_all(files, spec, f"teacher:{run}")
-        info["checkpoints"] = checkpoint_curve(run, RewardConfig())
-        # model selection on the training demonstrations: the checkpoint with the best free episode reward
-        best = max(info["checkpoints"], key=lambda c: c["episode_reward"])
-        path = run / f"model_{best['it']}.pt"
-        info["best_checkpoint"] = {"it": best["it"], "episode_reward": best["episode_reward"],
-                                   **evaluate_all(files, spec, f"teacher:{path}")}
-        variants[name] = info
-        print(name, json.dumps(info["teacher_free"]["preference"]), info["teacher_free"]["object_error_pct"],
-              file=sys.stderr)
-        results_path.write_text(json.dumps(results, indent=2) + "\n")
-    # figure: training reward per step (as logged) and the free-dynamics checkpoint evaluation
-    # (the untagged variants only: other seeds and budgets are in the JSON)
-    shown = [name for name in VARIANTS if name in variants]
-    train_rows = {name: RunFolder(args.out / "runs" / name).curves() for name in shown
-                  if RunFolder(args.out / "runs" / name).exists()}
-    ckpt_rows = {f"{name} (free eval)": [{"env_steps": c["env_steps"], "episode_reward (free, full reward)":
-                                          c["episode_reward"]} for c in variants[name].get("checkpoints", [])]
-                 for name in shown}
-    last = max((c["env_steps"] for info in variants.values() for c in info.get("checkpoints", [])), default=1)
-    level = results["zero_residual_episode_reward"]
-    ckpt_rows["kinematic reference (zero residual)"] = [
-        {"env_steps": x, "episode_reward (free, full reward)": level} for x in (0, last)]
-    for rows in train_rows.values():
-        for row in rows:
-            row["training reward/step"] = row.get("reward/total")
-    curves_png(args.out / "teacher_curves.png", {**train_rows, **ckpt_rows},
-               keys=("training reward/step", "episode_reward (free, full reward)", "reward/tactile",
-                     "curriculum/free_fraction", "metrics/position_error_mm"), x_key="env_steps",
-               title=f"synthetic {args.task} ({args.object}), LEAP, cpu preset: teacher variants")
-    png.parent.mkdir(exist_ok=True)
-    png.write_bytes((args.out / "teacher_curves.png").read_bytes())
-    results_path.write_text(json.dumps(results, indent=2) + "\n")
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = args.results
+    from t2r_toolkit.tasks import get_task
+
+    for entry in args.tasks:
+        task, _, obj = entry.partition(":")
+        obj = get_task(task).object_config(obj or None)[0]
+        if results is not None and len(args.tasks) > 1:
+            args.results = results.with_name(f"{results.stem}_{task}_{obj}{results.suffix}")
+        repro_task(args, task, obj, spec)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """A fleet of teachers: one TOML file of runs that ``t2r teach --fleet`` trains in sequence and can resume, and the
 manifest of the checkpoints it selected (``teachers.json``), which the distillation stage reads.
 
-    manifest = "teachers.json"          # optional; relative to this file, as every path below
+    root = "."                          # optional: what every path below is relative to (from this file)
+    manifest = "teachers.json"          # optional
 
     [[run]]
     name = "leap_pick_cube"             # optional: hand_task_object
@@ -91,14 +92,17 @@ class FleetRun(StrictModel):
 
 
 class FleetFile(StrictModel):
+    root: str = "."
+    """The folder every other path is relative to, itself relative to the fleet file (``"../.."``: a fleet file
+    kept in ``benchmarks/fleets/`` naming ``demos/`` and ``runs/`` at the project's top)."""
     manifest: str = "teachers.json"
-    """Where the selected checkpoints are listed (relative to the fleet file)."""
+    """Where the selected checkpoints are listed."""
     run: Annotated[list[FleetRun], Field(min_length=1)]
 
 
 @dataclass(frozen=True)
 class Fleet:
-    """A validated fleet file; its paths are relative to ``root`` (the file's folder)."""
+    """A validated fleet file; its paths are relative to ``root`` (the file's folder, or its ``root`` from there)."""
 
     file: Path
     root: Path
@@ -140,7 +144,8 @@ def load_fleet(path: str | Path) -> Fleet:
             if value in seen:
                 raise ConfigError(path.name, f"run[{i}].{key}", f"{value!r} is also run[{seen[value]}]'s")
             seen[value] = i
-    return Fleet(path, path.resolve().parent, spec)
+    root = Path(spec.root)
+    return Fleet(path, root if root.is_absolute() else (path.resolve().parent / root).resolve(), spec)
 
 
 class FleetProgress(Protocol):

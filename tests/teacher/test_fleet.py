@@ -231,3 +231,21 @@ def test_bad_fleet_files_fail_with_the_field(tmp_path):
     with pytest.raises(T2RError, match=r"demos and held_out share demonstration\(s\) pick_cube_0.mcap: split them"):
         train_fleet(fleet)
     assert not (tmp_path / "runs").exists()
+
+
+def test_the_shipped_leap_fleet_covers_the_four_tasks():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    fleet = load_fleet(root / "benchmarks" / "fleets" / "leap_four_tasks.toml")
+    assert fleet.root == root and fleet.manifest_path == root / "runs" / "leap_four_tasks" / "teachers.json"
+    runs = fleet.runs
+    assert {r.task for r in runs} == {"pick", "rotate", "wipe", "drawer"}
+    assert len({r.object for r in runs if r.task == "pick"}) >= 2
+    for r in runs:
+        assert r.hand == "leap" and r.preset == "cpu" and r.test is not None
+        assert len({r.demos, r.held_out, r.test}) == 3 and r.config().curriculum.extra_iterations > 0
+    script = (root / "benchmarks" / "fleets" / "leap_four_tasks_demos.sh").read_text()
+    for folder, seeds in (("train", "--seed 1 --count 4"), ("held_out", "--seed 5 --count 2"),
+                          ("test", "--seed 7 --count 2")):
+        assert f'{seeds} --out "$out/{folder}"' in script

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# The demonstrations of benchmarks/fleets/leap_four_tasks.toml, split by seed: 1-4 train, 5-6 held-out, 7-8 test.
+# Run from the project's top folder; each task's default style (pick, rotate, drawer: pinch; wipe: tripod), the
+# human touch model on (its defaults). Existing files are overwritten with the same demonstrations (same seeds).
+set -euo pipefail
+T2R=${T2R:-t2r}
+for pair in pick:cube pick:cylinder rotate:cube wipe:eraser drawer:bar; do
+  task=${pair%%:*}
+  object=${pair##*:}
+  out=demos/leap_four_tasks/${task}_${object}
+  $T2R demo synth --task "$task" --object "$object" --seed 1 --count 4 --out "$out/train"
+  $T2R demo synth --task "$task" --object "$object" --seed 5 --count 2 --out "$out/held_out"
+  $T2R demo synth --task "$task" --object "$object" --seed 7 --count 2 --out "$out/test"
+done
