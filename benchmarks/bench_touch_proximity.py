@@ -24,13 +24,14 @@ records kept, first-attempt and the human contact fractions (docs/synthetic-demo
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from t2r_toolkit.jsonio import dumps
 
 CASES = (("pick", "cube", "pinch"), ("rotate", "cube", "pinch"), ("wipe", "eraser", "tripod"),
          ("drawer", "bar", "pinch"))
@@ -164,7 +165,7 @@ def main() -> None:
         if args.keep:
             results["keep"] = keep_table(args.keep_seeds, tmp)
     results["wall_s"] = round(time.monotonic() - t0, 1)
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
+    args.out.write_text(dumps(results, indent=2) + "\n")
 
 
 if __name__ == "__main__":

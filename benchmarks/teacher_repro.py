@@ -37,6 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
+from t2r_toolkit.jsonio import dumps
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 VARIANTS = {
@@ -83,7 +85,7 @@ def pick(d: dict, path: tuple[str, ...]):
 
 def mean_std(values: list[float | None]) -> dict:
     v = np.array([x for x in values if x is not None], float)
-    return {"n": int(len(v)), "values": [float(x) for x in v],
+    return {"n": len(v), "values": [float(x) for x in v],
             "mean": float(v.mean()) if len(v) else None,
             "std": float(v.std(ddof=1)) if len(v) > 1 else None}
 
@@ -186,11 +188,11 @@ def repro_task(args, task: str, obj: str, spec) -> dict:
               file=sys.stderr)
         results["summary"] = summarise(runs)
         results_path.parent.mkdir(parents=True, exist_ok=True)
-        results_path.write_text(json.dumps(results, indent=2) + "\n")
+        results_path.write_text(dumps(results, indent=2) + "\n")
     steps = {info["training"]["env_steps"] for info in runs.values()}
     results["equal_env_steps"] = len(steps) == 1
     results["summary"] = summarise(runs)
-    results_path.write_text(json.dumps(results, indent=2) + "\n")
+    results_path.write_text(dumps(results, indent=2) + "\n")
     return results
 
 

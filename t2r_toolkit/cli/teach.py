@@ -21,6 +21,7 @@ import typer
 
 from t2r_toolkit.errors import T2RError
 
+
 def default_preset() -> tuple[str, str]:
     """(preset, why): ``paper`` where torch sees a GPU, else ``cpu``."""
     import torch

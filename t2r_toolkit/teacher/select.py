@@ -30,6 +30,7 @@ import numpy as np
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.geometry import quat_angle
 from t2r_toolkit.hands.spec import HandSpec
+from t2r_toolkit.jsonio import dumps
 from t2r_toolkit.teacher.data import TeacherData, demo_files, file_sha256, teacher_data_from_demos
 from t2r_toolkit.teacher.policy import Rollout, Teacher
 from t2r_toolkit.teacher.run import RunError, RunFolder
@@ -133,7 +134,7 @@ def select_checkpoint(run: str | Path, held_out, spec: HandSpec | None = None, *
     selection = Selection(folder.path, TRACKING, best.checkpoint, best.iteration, best.value,
                           tuple({"name": d.name, "path": d.source, "sha256": d.sha256, "frames": d.frames}
                                 for d in data.demos), tuple(scores))
-    (folder.path / SELECTION).write_text(json.dumps(selection.as_dict(), indent=2) + "\n")
+    (folder.path / SELECTION).write_text(dumps(selection.as_dict(), indent=2) + "\n")
     return selection
 
 

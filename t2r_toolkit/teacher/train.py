@@ -245,7 +245,7 @@ def _resume_point(run: RunFolder) -> tuple[int, Path | None]:
     done, checkpoint, _ = last_checkpoint(run)
     rows = [r for r in run.curves() if int(r["it"]) < done]
     if run.curves_path.is_file():
-        run.curves_path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+        run.curves_path.write_text("".join(dumps(r) + "\n" for r in rows))
     return done, checkpoint
 
 
@@ -272,7 +272,7 @@ def train(spec: HandSpec, data: TeacherData, config: TeacherConfig, out: str | P
     remaining = config.iterations - done
     if remaining <= 0 and not extending:
         raise RunError(f"{run.path} has already trained {done} iterations (settings ask for {config.iterations}"
-                       + (f", the curriculum is complete" if state is not None and curriculum_done(state) else "")
+                       + (", the curriculum is complete" if state is not None and curriculum_done(state) else "")
                        + f"): pass --iterations N with N > {done} to train on")
     torch.manual_seed(config.seed)
     np.random.seed(config.seed)

@@ -106,7 +106,7 @@ def test_the_palm_rests_on_the_object_after_letting_go(off_demo, tmp_path):
     palm = demo.metadata["human_touch"]["behaviour"]["palm"]
     assert palm["touched"] and palm["palm_force_n"] + palm["thenar_force_n"] >= 1.0
     assert r.kept and r.completion >= 0.9
-    phases = dict((name, t) for name, t in demo.metadata["phases"])
+    phases = {name: t for name, t in demo.metadata["phases"]}
     touch = human_touch(demo)
     t = touch.t - demo["/human/taxels"].t[0]
     on_palm = touch.contact[:, 5:].any(axis=1)

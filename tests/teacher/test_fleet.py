@@ -114,7 +114,7 @@ def test_an_interruption_keeps_the_finished_run_and_the_interrupted_ones_checkpo
 
 
 def test_the_fleet_resumes_skips_and_lists_the_selected_checkpoints(finished):
-    fleet, progress, entries, before = finished
+    fleet, progress, _, before = finished
     assert progress.events == [("leap_pick_cube", "finished"), ("leap_pick_cube", "done"),
                                ("cube_no_tactile", "interrupted"), ("cube_no_tactile", "done")]
     a, b = RunFolder(fleet.path("runs/a")), RunFolder(fleet.path("runs/b"))

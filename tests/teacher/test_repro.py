@@ -35,7 +35,7 @@ def test_the_dry_run_writes_every_variant_scored_on_held_out_demonstrations(tmp_
                                    "no_tactile_s1"]
     assert doc["equal_env_steps"] is True
     assert set(doc["baselines"]) == {"kinematic", "kinematic_contact"}
-    for name, run in doc["runs"].items():
+    for run in doc["runs"].values():
         t = run["training"]
         assert t["iterations"] == 1 and t["inputs"] == ["pick_cube_0"] and len(t["curriculum"]["free_fraction"]) == 1
         assert [d["demo"] for d in run["held_out"]["per_demo"]] == ["pick_cube_5"]  # scored on the held-out demo

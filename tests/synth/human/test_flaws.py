@@ -26,7 +26,8 @@ def _flaws(reader, **changes) -> GloveFlaws:
     return GloveFlaws.draw(reader, OFF.model_copy(update=changes), np.random.default_rng(3), settle_s=1.2)
 
 
-def _read(reader, flaws, force, t=0.0, flexion=np.zeros(5), noise=None):
+def _read(reader, flaws, force, t=0.0, flexion=None, noise=None):
+    flexion = np.zeros(5) if flexion is None else flexion
     noise = GloveNoise(np.full(reader.num_slots, 2.0) * reader.real, 0.0, reader.real) if noise is None else noise
     return flaws.counts(force, t, flexion, np.random.default_rng(0), noise,
                         newton_per_count=reader.sensing.newton_per_count)
