@@ -12,6 +12,8 @@ FoundationPose object poses (30 Hz), each on its own clock with its own noise, i
 - `scripts`: the scripted human (`Demonstrator` primitives, `Script`); `catalog`: the scripts by task; one module per task (`pick`, `rotate`,
   `wipe`, `drawer`); `grasping` fits a grasp style to an object; `motion` holds the pose arithmetic;
 - `assist`: the weak virtual controller and its log; `streams`: the simulated devices;
+- `behaviour`: the person's own ways of touching (side contacts, a resting finger, the palm rest); the glove's
+  flaws are `human.flaws` (both: ``SynthConfig.touch``);
 - `driver`: ``synthetic:TASK?...``, the demonstrator as a live sensor source (`SyntheticDriver`).
 """
 

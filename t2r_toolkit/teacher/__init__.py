@@ -4,7 +4,9 @@
 - `data`: `TeacherData`, the frozen input, built from demonstrations (`teacher_data_from_demos`);
 - `env`: `TeacherEnv`, rsl-rl's `VecEnv` on `mujoco.batch.Batch`; `rewards`, `curriculum`: its parts;
 - `train`: `teach` / `train`, rsl-rl's `OnPolicyRunner` into a run folder (`run`: folder, manifest, resume checks);
-- `policy`: `Teacher.load(run)`, free-dynamics rollouts; `export`: `export_rollouts` for distillation.
+- `policy`: `Teacher.load(run)`, free-dynamics rollouts; `export`: `export_rollouts` for distillation;
+- `select`: a checkpoint chosen by object tracking on held-out demonstrations (`select_checkpoint`);
+- `fleet`: a fleet file of runs trained in turn, resumable, and the manifest of the selected ones (``teachers.json``).
 
 See ``docs/teacher.md``.
 """
