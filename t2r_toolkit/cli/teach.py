@@ -81,11 +81,13 @@ class _Display:
         self.bars.close()
 
 
-def _summary(entry: dict) -> str:
+def _summary(entry: dict, checkpoint: Path) -> str:
+    """One line per teacher of a fleet: its selected checkpoint (``checkpoint``, the path to show), where its
+    curriculum stopped, the selection's score."""
     sel, tr = entry["selection"], entry["training"]
     fractions = tr.get("free_fraction") or []
     t_f = f"T_f/T {min(fractions):.2f}-{max(fractions):.2f}" if fractions else "T_f/T ?"
-    return (f"teacher {entry['task']}/{entry['object']} on {entry['hand']}: {entry['checkpoint']} (iteration "
+    return (f"teacher {entry['task']}/{entry['object']} on {entry['hand']}: {checkpoint} (iteration "
             f"{entry['iteration']} of {tr['iterations']}; {t_f}, {tr.get('stopped_by')}), selected by {sel['metric']} "
             f"{sel['value']:.3f} ({sel['position_error_mm']:.1f} mm, {sel['rotation_error_deg']:.1f} deg) on "
             f"{len(entry['held_out'])} held-out demonstration(s)")
@@ -104,8 +106,13 @@ def _fleet(fleet_path: Path, given: dict[str, object]) -> None:
         entries = train_fleet(fleet, progress=progress)
     finally:
         progress.close()
-    for entry in entries:
-        typer.echo(_summary(entry))
+    for entry in entries:  # checkpoints as paths from here (teachers.json has them relative to itself)
+        checkpoint = (fleet.manifest_path.parent / entry["checkpoint"]).resolve()
+        try:
+            checkpoint = checkpoint.relative_to(Path.cwd().resolve())
+        except ValueError:
+            pass
+        typer.echo(_summary(entry, checkpoint))
     typer.echo(f"teachers: {fleet.manifest_path}")
 
 

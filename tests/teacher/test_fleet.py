@@ -156,7 +156,8 @@ def test_the_cli_on_a_finished_fleet_skips_every_run(finished, fleet_dir):
     assert "[1/2] leap_pick_cube (leap, pick/cube, preset tiny, seed 0): trained already, skipped" in r.err
     assert "[2/2] cube_no_tactile" in r.err and "fleet: 2/2 runs (100%)" in r.err
     lines = r.out.strip().splitlines()
-    assert lines[0].startswith("teacher pick/cube on leap_right: ../runs/a/model_") and "selected by object_tracking" \
+    ckpt = fleet.path("runs/a").resolve()  # the path as the user can open it (absolute outside the working folder)
+    assert lines[0].startswith(f"teacher pick/cube on leap_right: {ckpt}/model_") and "selected by object_tracking" \
         in lines[0]
     assert lines[-1] == f"teachers: {fleet.manifest_path}"
     combined = t2r("teach", "--fleet", str(fleet_dir / "fleet.toml"), "--preset", "cpu")
