@@ -3,7 +3,7 @@ demonstrations, mean +- std over seeds.
 
     python benchmarks/teacher_repro.py --out runs/repro                       # pick/cube and rotate/cube, cpu preset
     python benchmarks/teacher_repro.py --out runs/repro --tasks pick:cube --seeds 0 1 2 --iterations 300
-    python benchmarks/teacher_repro.py --out runs/repro_dry --dry-run         # the whole pipeline in ~a minute
+    python benchmarks/teacher_repro.py --out runs/repro_dry --dry-run         # the whole pipeline in minutes
 
 Per task and object:
 
