@@ -93,6 +93,8 @@ class DriverStats:
     resyncs: int = 0
     out_of_order: int = 0
     duplicates: int = 0
+    reanchors: int = 0
+    """Jumps of a frame id or device clock (a tracker restart) after which the stream was followed again."""
     errors: dict[str, int] = field(default_factory=dict)
     """Counts per reason, e.g. ``{"garbage bytes": 3, "not a rigid transform": 1}``."""
     last_error: str | None = None

@@ -21,6 +21,7 @@ app = typer.Typer(help="Sensor drivers: list, probe, emulate, record.", no_args_
 app.command("record")(record)
 
 LOCAL_HOST = "127.0.0.1"
+"""Where emulators listen unless --host says otherwise (`t2r_toolkit.sensors.base.LOOPBACK`)."""
 
 
 # -- frames as JSON ---------------------------------------------------------------------------------
@@ -80,7 +81,8 @@ def summary(uri: str, frames: int, span_s: float, stats: DriverStats, stopped: s
     """The probe's closing report: frame count and rate, the counters, the error reasons."""
     rate = f"{(frames - 1) / span_s:.1f} frames/s" if frames > 1 and span_s > 0 else "rate n/a"
     counters = (f"dropped {stats.dropped}, corrupt {stats.corrupt}, resyncs {stats.resyncs}, "
-                f"duplicates {stats.duplicates}, out of order {stats.out_of_order}, bytes {stats.bytes}")
+                f"duplicates {stats.duplicates}, out of order {stats.out_of_order}, re-anchored {stats.reanchors}, "
+                f"bytes {stats.bytes}")
     lines = [f"{uri}: {frames} frames in {span_s:.2f} s, {rate}", counters]
     if stats.errors:
         lines.append("errors: " + ", ".join(f"{reason} {n}" for reason, n in sorted(stats.errors.items())))
@@ -147,6 +149,16 @@ def emulator_class(name: str) -> type:
     return _loaded(resolve, driver.emulator)
 
 
+def _loopback(host: str) -> bool:
+    """Whether ``host`` is reachable from this machine only (127.0.0.0/8, ::1, localhost)."""
+    import ipaddress
+
+    try:
+        return host == "localhost" or ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:  # a host name: it may resolve to any interface
+        return False
+
+
 def _loaded(load: Any, what: Any) -> Any:
     """``load(what)``, with a driver module that cannot be imported reported as one `SensorError` line."""
     from t2r_toolkit.sensors.base import SensorError
@@ -178,9 +190,10 @@ def emulate(
     options: dict[str, Any] = {}
     if pty and transport != "pty":
         raise SensorError(f"{name}'s emulator serves {transport}, not a pty; drop --pty")
-    if transport == "pty":
+    if transport != "zmq":
         if port is not None or host != LOCAL_HOST:
-            raise SensorError(f"--host/--port apply to network emulators; {name}'s emulator uses a pty")
+            where = {"pty": "a pseudo-terminal", "dir": "a folder"}.get(transport, transport)
+            raise SensorError(f"--host/--port apply to network emulators; {name}'s emulator writes to {where}")
     else:
         if port is not None:
             options["port"] = port
@@ -188,6 +201,10 @@ def emulate(
             options["host"] = host
     emulator = cls(rate=rate, source=None if source is None else str(source), seed=seed, frames=frames, **options)
     address = emulator.start()
+    if not _loopback(host):
+        where = "every interface" if host in ("0.0.0.0", "::", "*") else host
+        typer.echo(f"warning: the emulator listens on {where} (port {getattr(emulator, 'port', '?')}), not only on "
+                   "this machine: other machines can connect to it", err=True)
     try:
         typer.echo(address)
         sys.stdout.flush()

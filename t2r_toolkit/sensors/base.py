@@ -8,6 +8,11 @@
 ``read(timeout)`` returns the next frame or None on timeout; iteration ends when the
 source ends (end of a file, device gone). Bad input is counted in ``stats`` and
 logged, never raised; frames already received are never lost.
+
+A frame whose device time (or frame id) does not move forward is dropped, unless it starts a run of
+`ANCHOR_FRAMES` frames that move forward among themselves: then the device has jumped (a tracker
+restart, a clock reset, one wild value before) and the driver follows it from there, with a warning
+and one count in ``stats.reanchors`` (`ForwardOrder`).
 """
 
 from __future__ import annotations
@@ -23,6 +28,13 @@ from t2r_toolkit.errors import T2RError
 from t2r_toolkit.types import DriverStats, Frame
 
 log = logging.getLogger(__name__)
+
+
+LOOPBACK = "127.0.0.1"
+"""Where servers and emulators listen unless told otherwise."""
+ANCHOR_FRAMES = 3
+"""Consecutive frames, moving forward among themselves but behind the last accepted one, after which a
+stream is re-anchored on them (at 30 Hz: 0.1 s, of which the first two frames are dropped)."""
 
 
 class SensorError(T2RError):
@@ -47,7 +59,7 @@ class Driver(ABC):
         self.target = target
         self.options = options
         self.stats = DriverStats()
-        self._last_t: dict[str, float] = {}
+        self._orders: dict[tuple[str, str], ForwardOrder] = {}
         self._open = False
 
     @property
@@ -106,16 +118,66 @@ class Driver(ABC):
 
     def accept(self, frame: Frame, stream: str = "") -> bool:
         """Drop a frame whose device time does not move forward (counted as duplicate or out of order)."""
-        t = frame.t_device
-        if math.isnan(t):
+        return self.in_order(frame.t_device, "device clock", stream)
+
+    def reset_order(self) -> None:
+        """Forget the last frame ids and device times (a source that starts a new session on purpose)."""
+        self._orders.clear()
+
+    def in_order(self, value: float, what: str, stream: str = "") -> bool:
+        """Whether ``value`` (a frame id or device time; NaN: none) of ``stream`` moves forward; counts and
+        logs the duplicates, the frames out of order and the re-anchoring after a jump (see `ForwardOrder`)."""
+        if math.isnan(value):
             return True
-        last = self._last_t.get(stream)
-        if last is not None and t <= last:
-            self.stats.count("duplicated timestamp" if t == last else "out-of-order timestamp",
-                             "duplicates" if t == last else "out_of_order")
-            return False
-        self._last_t[stream] = t
-        return True
+        order = self._orders.get((what, stream))
+        if order is None:
+            order = self._orders[(what, stream)] = ForwardOrder()
+        verdict = order.check(value)
+        if verdict == "forward":
+            return True
+        if verdict == "reanchored":
+            self.stats.count(f"{what} jumped back: re-anchored", "reanchors")
+            log.warning("%s%s: the %s jumped back from %.9g to %.9g (a device restart?); following it again after "
+                        "%d frames in order", self.uri, f" {stream}" if stream else "", what, order.jumped_from,
+                        value, order.anchor)
+            return True
+        same = verdict == "duplicate"
+        self.stats.count(f"duplicated {what}" if same else f"{what} out of order",
+                         "duplicates" if same else "out_of_order")
+        return False
+
+
+class ForwardOrder:
+    """Keeps one counter of a stream (a frame id, a device clock) moving forward, and follows it after a jump.
+
+    `check` says ``"forward"`` for a value past the last accepted one, ``"duplicate"`` for the same value and
+    ``"behind"`` for an earlier one (the frame is dropped), except that ``anchor`` consecutive earlier values
+    that move forward among themselves re-anchor the counter on the last of them (``"reanchored"``: that frame
+    is accepted, the ``anchor - 1`` before it were dropped). A single stale or repeated frame is still dropped.
+    """
+
+    def __init__(self, anchor: int = ANCHOR_FRAMES):
+        self.anchor = int(anchor)
+        self.last = -math.inf
+        self.jumped_from = math.nan
+        """The value the counter was at before the latest re-anchoring."""
+        self._run: list[float] = []
+
+    def check(self, value: float) -> str:
+        if value > self.last:
+            self.last = value
+            self._run.clear()
+            return "forward"
+        if value == self.last:
+            return "duplicate"
+        if self._run and value <= self._run[-1]:
+            self._run.clear()
+        self._run.append(value)
+        if len(self._run) < self.anchor:
+            return "behind"
+        self.jumped_from, self.last = self.last, value
+        self._run.clear()
+        return "reanchored"
 
 
 def parse_uri(uri: str) -> tuple[str, str]:
@@ -145,6 +207,13 @@ def split_query(target: str) -> tuple[str, dict[str, Any]]:
         except json.JSONDecodeError:
             options[key] = value
     return path, options
+
+
+def truthy(value: Any) -> bool:
+    """A boolean driver option: ``True``, or a string such as ``"true"``, ``"1"``, ``"yes"``, ``"on"``."""
+    if isinstance(value, str):
+        return value.strip().lower() in ("1", "true", "yes", "on")
+    return bool(value)
 
 
 def resolve(factory: Any) -> Any:
@@ -226,7 +295,8 @@ class Emulator(ABC):
 
 
 class ZmqPushEmulator(Emulator):
-    """An emulator that PUSHes messages from ``tcp://127.0.0.1:PORT`` (option ``port``; 0 picks a free one).
+    """An emulator that PUSHes messages from ``tcp://HOST:PORT``: options ``host`` (127.0.0.1; another address,
+    or 0.0.0.0 for every interface, lets other machines connect) and ``port`` (0 picks a free one).
 
     Subclasses implement ``_run`` (started by `start`) and send with `_send`, which waits for a reader
     rather than dropping a message, and gives up only when the emulator stops.
@@ -236,6 +306,7 @@ class ZmqPushEmulator(Emulator):
 
     def __init__(self, **kw: Any):
         super().__init__(**kw)
+        self.host = str(self.options.get("host", LOOPBACK))
         self.port = int(self.options.get("port", 0))
         self._sock: Any = None
 
@@ -243,17 +314,35 @@ class ZmqPushEmulator(Emulator):
     def _run(self) -> None: ...
 
     def start(self) -> str:
+        """Bind and start streaming; the address a driver on this machine connects to (loopback for 0.0.0.0)."""
         import zmq
 
         self._sock = zmq.Context.instance().socket(zmq.PUSH)
         self._sock.setsockopt(zmq.LINGER, 1000)
         self._sock.setsockopt(zmq.SNDTIMEO, 100)
-        if self.port:
-            self._sock.bind(f"tcp://127.0.0.1:{self.port}")
-        else:
-            self.port = self._sock.bind_to_random_port("tcp://127.0.0.1")
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        if ":" in self.host:
+            self._sock.setsockopt(zmq.IPV6, 1)
+        try:
+            if self.port:
+                self._sock.bind(f"tcp://{host}:{self.port}")
+            else:
+                self.port = self._sock.bind_to_random_port(f"tcp://{host}")
+        except zmq.ZMQError as exc:
+            self._sock.close(linger=0)
+            self._sock = None
+            raise SensorError(f"{type(self).__name__}: cannot listen on {self.host}:{self.port or 'a free port'}: "
+                              f"{exc}") from None
         self._start_thread(self._run)
-        return f"tcp://127.0.0.1:{self.port}"
+        shown = {"0.0.0.0": LOOPBACK, "::": "[::1]", "*": LOOPBACK}.get(self.host, host)
+        return f"tcp://{shown}:{self.port}"
+
+    @property
+    def endpoint(self) -> str | None:
+        """What ZMQ bound, e.g. ``tcp://0.0.0.0:5555`` (None before `start`)."""
+        import zmq
+
+        return None if self._sock is None else self._sock.getsockopt_string(zmq.LAST_ENDPOINT)
 
     def _send(self, payload: bytes | str) -> bool:
         """Send one message (text goes as ASCII); False when the emulator stopped before a reader took it."""

@@ -33,8 +33,9 @@ from typing import Any
 
 import numpy as np
 
-from t2r_toolkit.sensors.base import Driver, SensorError, ZmqPushEmulator
-from t2r_toolkit.sensors.pose import _recv, _truthy, _zmq_socket, matrix_to_wxyz, wxyz_to_matrix
+from t2r_toolkit.sensors.base import Driver, SensorError, ZmqPushEmulator, truthy
+from t2r_toolkit.sensors.pose import matrix_to_wxyz, wxyz_to_matrix
+from t2r_toolkit.sensors.zmq_link import ZmqReceiver, socket_options
 from t2r_toolkit.types import HandMotionFrame
 
 log = logging.getLogger(__name__)
@@ -122,7 +123,8 @@ class ManusDriver(Driver):
     Options: ``side`` (``right``|``left``), ``frame`` (``manus-yup-lh``|``manus-zup-rh``|``operator``),
     ``glove_id`` (hex; picks the skeleton by id instead of by position; ``side`` must still name
     that glove's hand, it orients the operator frame), ``conflate`` (False; True
-    keeps only the newest line, for live use), ``bind`` (False), ``idle_timeout`` [s] (None).
+    keeps only the newest line, for live use), ``bind`` (False), ``idle_timeout`` [s] (None),
+    ``max_message`` [bytes] (65536; a two-hand line is about 7 kB).
     No device time is sent: ``t_device`` is NaN, ``t_host`` the receive time.
     """
 
@@ -140,22 +142,15 @@ class ManusDriver(Driver):
             raise SensorError(f"{self.uri}: frame={self.frame!r}; expected one of {', '.join(CONVENTIONS)}")
         glove = options.get("glove_id")
         self.glove_id = None if glove is None else int(str(glove), 16)
-        self.conflate = _truthy(options.get("conflate", False))
-        self.bind = _truthy(options.get("bind", False))
-        idle = options.get("idle_timeout")
-        self.idle_timeout = None if idle is None else float(idle)
-        self._sock = None
-        self._last_rx = math.nan
+        link = socket_options(self.uri, {**options, "socket": "pull"})
+        self._link = ZmqReceiver(target, self.uri, self.stats, **link)
         self._ergonomics: np.ndarray | None = None
 
     def _open_device(self) -> None:
-        self._ctx, self._sock = _zmq_socket(self.target, "pull", self.bind, self.conflate, self.uri)
-        self._last_rx = time.monotonic()
+        self._link.open()
 
     def _close_device(self) -> None:
-        if self._sock is not None:
-            self._sock.close(linger=0)
-            self._sock = None
+        self._link.close()
 
     def _pick(self, skeletons: list[tuple[str, np.ndarray]]) -> np.ndarray | None:
         if self.glove_id is not None:
@@ -170,7 +165,7 @@ class ManusDriver(Driver):
     def _read(self, timeout: float | None) -> HandMotionFrame | None:
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
-            data = _recv(self, deadline)
+            data = self._link.recv(deadline)
             if data is None:
                 return None
             t_host = time.time()
@@ -271,7 +266,7 @@ class ManusEmulator(ZmqPushEmulator):
         self.rate = self.rate or 90.0
         self.frame = str(self.options.get("frame", "manus-yup-lh"))
         self.hands = str(self.options.get("hands", "right"))
-        self.ergonomics = _truthy(self.options.get("ergonomics", True))
+        self.ergonomics = truthy(self.options.get("ergonomics", True))
         self.bad_every = int(self.options.get("bad_every", 0))
         self.sent: list[int] = []
         self.bad_sent = 0

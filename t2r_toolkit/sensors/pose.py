@@ -10,7 +10,9 @@ Stream message (``pose:tcp://HOST:PORT``), one ZMQ frame, either text or binary:
   ``frame_id m00 .. m33`` (17) or ``frame_id t_device m00 .. m33`` (18, t_device in seconds);
 - binary: 128 bytes (16 little-endian float64) or 144 bytes (int64 frame id, float64 t_device,
   16 float64).
-A frame id that repeats or goes back is counted (duplicates / out_of_order) and dropped.
+A frame id that repeats or goes back is counted (duplicates / out_of_order) and dropped, unless it starts a
+run of frames in order (a tracker restart, or one wild id before): then the driver follows the new ids
+(`Driver.in_order`). Messages over ``max_message`` bytes (64 KiB) are refused by ZMQ (`zmq_link`).
 """
 
 from __future__ import annotations
@@ -26,7 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from t2r_toolkit.sensors.base import Driver, Emulator, SensorError, ZmqPushEmulator
+from t2r_toolkit.sensors.base import Driver, Emulator, SensorError, ZmqPushEmulator, truthy
+from t2r_toolkit.sensors.zmq_link import ZmqReceiver, socket_options
 from t2r_toolkit.types import ObjectPoseFrame
 
 log = logging.getLogger(__name__)
@@ -178,7 +181,7 @@ class PoseStreamDriver(_PoseFusion, Driver):
     Options: ``T_world_cam`` (4x4, 7-vector or file), ``object_id``, ``rigid_tol`` (1e-4),
     ``socket`` (``pull`` or ``sub``), ``bind`` (False: connect to the tracker's bound socket),
     ``conflate`` (False), ``idle_timeout`` [s] (None: wait forever; else `DeviceGone` after
-    that long without a message).
+    that long without a message), ``max_message`` [bytes] (65536).
     """
 
     scheme = "pose"
@@ -188,31 +191,19 @@ class PoseStreamDriver(_PoseFusion, Driver):
     def __init__(self, target: str, **options: Any):
         super().__init__(target, **options)
         self._setup_fusion(options)
-        self.socket_type = str(options.get("socket", "pull")).lower()
-        if self.socket_type not in ("pull", "sub"):
-            raise SensorError(f"{self.uri}: socket={self.socket_type!r}; expected pull or sub")
-        self.bind = _truthy(options.get("bind", False))
-        self.conflate = _truthy(options.get("conflate", False))
-        idle = options.get("idle_timeout")
-        self.idle_timeout = None if idle is None else float(idle)
-        self._sock = None
-        self._last_rx = math.nan
-        self._last_id = -math.inf
+        self._link = ZmqReceiver(target, self.uri, self.stats, **socket_options(self.uri, options))
 
     def _open_device(self) -> None:
-        self._ctx, self._sock = _zmq_socket(self.target, self.socket_type, self.bind, self.conflate, self.uri)
-        self._last_rx = time.monotonic()
-        self._last_id = -math.inf
+        self._link.open()
+        self.reset_order()
 
     def _close_device(self) -> None:
-        if self._sock is not None:
-            self._sock.close(linger=0)
-            self._sock = None
+        self._link.close()
 
     def _read(self, timeout: float | None) -> ObjectPoseFrame | None:
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
-            data = _recv(self, deadline)
+            data = self._link.recv(deadline)
             if data is None:
                 return None
             t_host = time.time()
@@ -223,16 +214,16 @@ class PoseStreamDriver(_PoseFusion, Driver):
                 self.stats.count("malformed message", "corrupt")
                 log.debug("%s: malformed pose message: %s", self.uri, exc)
                 continue
-            if frame_id <= self._last_id:  # NaN ids compare False: never dropped
-                same = frame_id == self._last_id
-                self.stats.count("duplicated frame id" if same else "out-of-order frame id",
-                                 "duplicates" if same else "out_of_order")
+            # the frame id orders the stream; the device clock only where no id is sent
+            if not (self.in_order(frame_id, "frame id") if not math.isnan(frame_id)
+                    else self.in_order(t_device, "device clock")):
                 continue
-            if not math.isnan(frame_id):
-                self._last_id = frame_id
             frame = self._fuse(matrix, t_device, t_host)
             if frame is not None:
                 return frame
+
+    def accept(self, frame: ObjectPoseFrame, stream: str = "") -> bool:
+        return True  # ordered in `_read`, where the frame id is known
 
 
 class PoseDirDriver(_PoseFusion, Driver):
@@ -257,8 +248,8 @@ class PoseDirDriver(_PoseFusion, Driver):
         if not self.rate > 0:
             raise SensorError(f"{self.uri}: rate must be positive, got {self.rate}")
         self.start = float(options.get("start", 0.0))
-        self.follow = _truthy(options.get("follow", False))
-        self.realtime = _truthy(options.get("realtime", False))
+        self.follow = truthy(options.get("follow", False))
+        self.realtime = truthy(options.get("realtime", False))
         self.poll_interval = float(options.get("poll_interval", 0.05))
         self.settle = float(options.get("settle", 0.02))
         self._seen: set[str] = set()
@@ -337,54 +328,6 @@ def _frame_key(path: Path) -> tuple[float, str]:
         return float(int(path.stem)), path.name
     except ValueError:
         return math.inf, path.name
-
-
-def _truthy(value: Any) -> bool:
-    if isinstance(value, str):
-        return value.strip().lower() in ("1", "true", "yes", "on")
-    return bool(value)
-
-
-def _zmq_socket(target: str, kind: str, bind: bool, conflate: bool, uri: str) -> tuple[Any, Any]:
-    """A ZMQ PULL/SUB socket on ``target`` (``tcp://HOST:PORT``); CONFLATE keeps only the newest message."""
-    import zmq
-
-    if not target.startswith(("tcp://", "ipc://", "inproc://")):
-        raise SensorError(f"{uri}: target {target!r} is not a ZMQ endpoint; expected tcp://HOST:PORT")
-    ctx = zmq.Context.instance()
-    sock = ctx.socket(zmq.PULL if kind == "pull" else zmq.SUB)
-    if kind == "sub":
-        sock.setsockopt(zmq.SUBSCRIBE, b"")
-    if conflate:
-        sock.setsockopt(zmq.CONFLATE, 1)
-    sock.setsockopt(zmq.LINGER, 0)
-    try:
-        sock.bind(target) if bind else sock.connect(target)
-    except zmq.ZMQError as exc:
-        sock.close(linger=0)
-        raise SensorError(f"{uri}: cannot {'bind' if bind else 'connect'} {target}: {exc}") from None
-    return ctx, sock
-
-
-def _recv(driver: Any, deadline: float | None) -> bytes | None:
-    """The next message of ``driver._sock`` before ``deadline`` (monotonic), None on timeout.
-
-    Raises `DeviceGone` when ``driver.idle_timeout`` passes without any message.
-    """
-    import zmq
-
-    from t2r_toolkit.sensors.base import DeviceGone
-
-    while True:
-        now = time.monotonic()
-        wait = 0.1 if deadline is None else max(0.0, min(0.1, deadline - now))
-        if driver._sock.poll(int(wait * 1000), zmq.POLLIN):
-            driver._last_rx = time.monotonic()
-            return driver._sock.recv(copy=True)
-        if driver.idle_timeout is not None and time.monotonic() - driver._last_rx > driver.idle_timeout:
-            raise DeviceGone(f"no message for {driver.idle_timeout:g} s")
-        if deadline is not None and time.monotonic() >= deadline:
-            return None
 
 
 # -- emulators ------------------------------------------------------------------------------------

@@ -19,8 +19,7 @@ from typing import Any
 import numpy as np
 
 from t2r_toolkit.demo.format import FRAME_FIELDS, Demo, DemoError, Stream, read_demo
-from t2r_toolkit.sensors.base import Driver, SensorError
-from t2r_toolkit.sensors.pose import _truthy
+from t2r_toolkit.sensors.base import Driver, SensorError, truthy
 from t2r_toolkit.types import Frame
 
 log = logging.getLogger(__name__)
@@ -93,11 +92,11 @@ class ReplayDriver(Driver):
 
     def __init__(self, target: str, **options: Any):
         super().__init__(target, **options)
-        self.realtime = _truthy(options.get("realtime", True))
+        self.realtime = truthy(options.get("realtime", True))
         self.speed = float(options.get("speed", 1.0))
         if not self.speed > 0:
             raise SensorError(f"{self.uri}: speed must be positive, got {self.speed}")
-        self.restamp = _truthy(options.get("restamp", False))
+        self.restamp = truthy(options.get("restamp", False))
         self._frames: list[Frame] = []
         self._times: list[float] = []
         self._next = 0

@@ -22,8 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from t2r_toolkit.errors import T2RError
-from t2r_toolkit.sensors.base import SensorError
-from t2r_toolkit.sensors.pose import _truthy
+from t2r_toolkit.sensors.base import SensorError, truthy
 from t2r_toolkit.sensors.replay import ReplayDriver
 from t2r_toolkit.synth.config import SynthConfig, load_synth_config
 from t2r_toolkit.synth.runner import demo_filename, resolve, synthesize
@@ -55,7 +54,7 @@ class SyntheticDriver(ReplayDriver):
         self.speed_name = str(own.get("speed", "normal"))
         self.side = str(own.get("side", "right"))
         self.person = None if own.get("person") is None else int(own["person"])
-        self.loop = _truthy(own.get("loop", False))
+        self.loop = truthy(own.get("loop", False))
         self.config = load_synth_config(own["config"]) if own.get("config") else SynthConfig()
         self.keep = None if own.get("keep") is None else Path(str(own["keep"]))
         self._tmp: tempfile.TemporaryDirectory | None = None
@@ -117,5 +116,5 @@ class SyntheticDriver(ReplayDriver):
         # the devices, their clocks start afresh, so the order check starts afresh too
         self._variant += 1
         self._load(self._synthesize(self._variant))
-        self._last_t.clear()
+        self.reset_order()
         return super()._read(timeout)

@@ -88,7 +88,7 @@ def test_probe_json_prints_one_exact_object_per_frame_and_the_report_on_stderr(g
     assert is_run_of([o["taxels"] for o in objects], samples_of(emu))
     assert all(b["t"] >= a["t"] for a, b in itertools.pairwise(objects))
     assert re.match(rf"juqiao:{path}: 20 frames in \d+\.\d\d s, \d+\.\d frames/s\n"
-                    r"dropped 0, corrupt 0, resyncs 0, duplicates 0, out of order 0, bytes \d+\n", result.stderr)
+                    r"dropped 0, corrupt 0, resyncs 0, duplicates 0, out of order 0, re-anchored 0, bytes \d+\n", result.stderr)
 
 
 def test_probe_reports_rate_and_counters_on_stdout(glove):
@@ -98,7 +98,7 @@ def test_probe_reports_rate_and_counters_on_stdout(glove):
     first, second, *rest = result.stdout.splitlines()
     rate = float(re.fullmatch(rf"juqiao:{path}: 30 frames in \d+\.\d\d s, (\d+\.\d) frames/s", first).group(1))
     assert 100 < rate < 2000  # the emulator streams at 500 Hz
-    assert second.startswith("dropped 0, corrupt 0, resyncs 0, duplicates 0, out of order 0, bytes ")
+    assert second.startswith("dropped 0, corrupt 0, resyncs 0, duplicates 0, out of order 0, re-anchored 0, bytes ")
     assert all(line.startswith("errors: ") for line in rest)
 
 
@@ -201,7 +201,9 @@ def test_emulate_a_driver_without_emulator_names_those_with_one(monkeypatch):
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["juqiao", "--port", "5555"], "--host/--port apply to network emulators; juqiao's emulator uses a pty"),
+    (["juqiao", "--port", "5555"], "--host/--port apply to network emulators; juqiao's emulator writes to a pseudo-terminal"),
+    (["pose-dir", "--host", "0.0.0.0"], "--host/--port apply to network emulators; pose-dir's emulator writes to a folder"),
+    (["pose", "--host", "203.0.113.7"], "cannot listen on 203.0.113.7:a free port"),
     (["manus", "--pty"], "manus's emulator serves zmq, not a pty; drop --pty"),
     (["juqiao", "--from", "demo.mcap"], "replaying a recording (source/--from) is not supported yet"),
     (["glove"], "no sensor driver named 'glove'"),
