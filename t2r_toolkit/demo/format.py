@@ -12,6 +12,12 @@ Encoding ``t2r.array/v1`` (see ``docs/file-format.md``): every message is a 16-b
 bytes of one C-ordered array whose dtype and shape are fixed per channel and written in the
 channel metadata (``dtype``, ``shape``). MCAP ``log_time`` is the host time [ns], ``publish_time``
 the device time [ns] (the host time when the device sends none).
+
+A clock that is not a time in seconds MCAP can hold (0 to `MAX_TIME_S`; a device time in microseconds is
+10^6 times too large) is never written: such a ``t_device`` is stored as none (NaN), such a ``t_host`` as
+the writer's clock, each counted (metadata ``timestamps_replaced``) and warned about once per topic. Any
+failure to write (disk full, file too large, a device gone) ends the writer: `DemoWriter.error` says why,
+the file keeps what reached the disk before (read it with `read_demo`) and every later call raises it.
 """
 
 from __future__ import annotations
@@ -44,6 +50,10 @@ METADATA_RECORD = "t2r.demo"
 """Name of the MCAP metadata records holding the demo's metadata, one JSON value per key."""
 HEADER = struct.Struct("<dd")
 """Per-message header: t_device [s] (NaN when none), t_host [s]."""
+MAX_TIME_S = (2**64 - 1) / 1e9
+"""[s] the latest time an MCAP record holds (unsigned 64-bit nanoseconds: year 2554)."""
+RAW_KINDS = "biufcSU"
+"""numpy dtype kinds a channel may hold (raw bytes: no objects, no records)."""
 INTERPOLATIONS = ("se3", "so3", "linear", "hold")
 
 
@@ -123,7 +133,8 @@ class DemoWriter:
     (name -> bytes: hand/layout spec files, calibration files) are written first. A chunk is
     closed and flushed to the OS when it spans ``chunk_seconds`` of host time (data or wall
     clock) or holds ``chunk_bytes``; ``fsync=True`` also survives power loss.
-    Thread-safe; `close` may be called from a signal handler (see `close`).
+    Thread-safe; `close` may be called from a signal handler (see `close`). A failure to write sets
+    ``error`` and raises it as a `DemoError`, now and on every later call (see the module docstring).
     """
 
     def __init__(self, path: str | os.PathLike, *, metadata: Mapping[str, Any] | None = None,
@@ -139,13 +150,16 @@ class DemoWriter:
         self.chunk_seconds = float(chunk_seconds)
         self.chunk_bytes = int(chunk_bytes)
         self.fsync = fsync
+        self.error: str | None = None
+        """Why writing failed (the file holds what was written before), or None."""
+        self.replaced: dict[str, dict[str, int]] = {}
+        """topic -> {"t_device" | "t_host": messages whose clock was replaced} (see the module docstring)."""
         try:
             self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         except OSError as exc:
             raise DemoError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
         # chunk boundaries are ours (whole frames, time-based): the library's size trigger never fires
         self._mcap = Writer(self._file, chunk_size=1 << 62, compression=kind)
-        self._mcap.start(profile=PROFILE, library="t2r-toolkit (mcap-python)")
         self._channels: dict[str, _Channel] = {}
         self._topic_of: dict[tuple, str] = {}
         self._lock = threading.Lock()
@@ -156,16 +170,19 @@ class DemoWriter:
         self._chunk_t0: float | None = None
         self._chunk_wall0 = time.monotonic()
         self.messages = 0
-        self._mcap.add_metadata("t2r.format", {"encoding": ENCODING, "version": "1"})
         try:
+            self._mcap.start(profile=PROFILE, library="t2r-toolkit (mcap-python)")
+            self._mcap.add_metadata("t2r.format", {"encoding": ENCODING, "version": "1"})
             if metadata:
                 self.add_metadata(dict(metadata))
             for name, data in (attachments or {}).items():
                 self.add_attachment(name, data)
-        except BaseException:
-            self._file.close()
+            self._mcap.flush()
+        except DemoError:
+            self._close_file()
             raise
-        self._mcap.flush()
+        except Exception as exc:
+            raise self._failed(exc) from None
 
     # -- context and closing ----------------------------------------------------------------------
     def __enter__(self) -> Self:
@@ -208,20 +225,52 @@ class DemoWriter:
     def _finish(self) -> None:
         if self._closed:
             return
+        try:
+            if self.replaced:
+                self._mcap.add_metadata(METADATA_RECORD, {"timestamps_replaced": json.dumps(self.replaced)})
+            self._mcap.finish()
+            self._file.flush()
+            if self.fsync:
+                os.fsync(self._file.fileno())
+        except Exception as exc:
+            raise self._failed(exc) from None
         self._closed = True
-        self._mcap.finish()
-        self._file.flush()
-        if self.fsync:
-            os.fsync(self._file.fileno())
         self._file.close()
         log.info("%s: %d messages in %d streams", self.path, self.messages, len(self._channels))
+
+    def _failed(self, exc: BaseException) -> DemoError:
+        """End the writer after a failure to write: the file keeps what reached the disk, without a footer."""
+        if self.error is None:
+            why = exc.strerror if isinstance(exc, OSError) and exc.strerror else f"{type(exc).__name__}: {exc}"
+            self.error = f"{self.path}: cannot write: {why}"
+            self._closed = True
+            self._close_file()
+        return DemoError(self.error)
+
+    def _close_file(self) -> None:
+        try:
+            self._file.close()
+        except OSError:  # the buffered tail that could not be written is lost either way; the fd is closed
+            pass
 
     def _enter(self) -> None:
         self._lock.acquire()
         self._owner = threading.get_ident()
         if self._closed:
             self._exit()
-            raise DemoError(f"{self.path}: the demo writer is closed")
+            raise DemoError(self.error or f"{self.path}: the demo writer is closed")
+
+    def _run(self, work, *args: Any) -> None:
+        """``work(*args)`` holding the writer; a failure other than a `DemoError` (a user mistake) ends the writer."""
+        self._enter()
+        try:
+            work(*args)
+        except DemoError:
+            raise
+        except Exception as exc:
+            raise self._failed(exc) from None
+        finally:
+            self._exit()
 
     def _exit(self) -> None:
         try:
@@ -231,6 +280,11 @@ class DemoWriter:
             self._owner = None
             self._lock.release()
 
+    def _end_chunk_and(self, write, *args: Any) -> None:
+        self._end_chunk()
+        write(*args)
+        self._mcap.flush()
+
     # -- metadata and attachments ----------------------------------------------------------------
     def add_metadata(self, values: Mapping[str, Any]) -> None:
         """Add metadata keys (later records override earlier keys on reading)."""
@@ -238,23 +292,12 @@ class DemoWriter:
             record = {str(k): dumps(v) for k, v in values.items()}  # NaN as null: the record stays JSON
         except TypeError as exc:
             raise DemoError(f"{self.path}: metadata: {exc}") from None
-        self._enter()
-        try:
-            self._end_chunk()
-            self._mcap.add_metadata(METADATA_RECORD, record)
-            self._mcap.flush()
-        finally:
-            self._exit()
+        self._run(self._end_chunk_and, self._mcap.add_metadata, METADATA_RECORD, record)
 
     def add_attachment(self, name: str, data: bytes, media_type: str | None = None) -> None:
         now = time.time_ns()
-        self._enter()
-        try:
-            self._end_chunk()
-            self._mcap.add_attachment(now, now, name, media_type or _media_type(name), bytes(data))
-            self._mcap.flush()
-        finally:
-            self._exit()
+        self._run(self._end_chunk_and, self._mcap.add_attachment, now, now, name, media_type or _media_type(name),
+                  bytes(data))
 
     # -- messages --------------------------------------------------------------------------------
     def write(self, stream: str, data: Any, t_device: float = math.nan, t_host: float | None = None, *,
@@ -270,12 +313,11 @@ class DemoWriter:
                 raise DemoError(f"write({stream!r}, {type(data).__name__}): use write_frame for multi-array frames")
             t_device, t_host, data = data.t_device, data.t_host, getattr(data, fields[0][0])
         t_host = time.time() if t_host is None else float(t_host)
-        self._enter()
-        try:
-            self._add(stream, np.asarray(data), float(t_device), t_host, interp, {})
-            self._maybe_end_chunk(t_host)
-        finally:
-            self._exit()
+        self._run(self._write, stream, np.asarray(data), float(t_device), t_host, interp)
+
+    def _write(self, stream: str, array: np.ndarray, t_device: float, t_host: float, interp: str | None) -> None:
+        self._add(stream, array, t_device, t_host, interp, {})
+        self._maybe_end_chunk(t_host)
 
     def write_frame(self, frame: Frame, *, source: str = "") -> None:
         """Write a `types.py` frame to its topics (a HandMotionFrame -> /human/wrist + /human/keypoints, ...).
@@ -286,30 +328,25 @@ class DemoWriter:
         fields = FRAME_FIELDS.get(type(frame))
         if fields is None:
             raise DemoError(f"no topics for frame type {type(frame).__name__}; use write(stream, array, ...)")
+        self._run(self._write_frame, frame, fields, source)
+
+    def _write_frame(self, frame: Frame, fields: tuple, source: str) -> None:
         const_name = FRAME_CONSTANT.get(type(frame))
         const = getattr(frame, const_name) if const_name else None
-        self._enter()
-        try:
-            suffix = self._suffix(type(frame), source, const)
-            extra = {"frame": type(frame).__name__, "group": type(frame).__name__ + suffix, "source": source}
-            if const_name:
-                extra[const_name] = str(const)
-            for name, topic in fields:
-                value = getattr(frame, name)
-                if value is not None:
-                    self._add(topic + suffix, np.asarray(value), frame.t_device, frame.t_host, None,
-                              dict(extra, field=name), base=topic)
-            self._maybe_end_chunk(frame.t_host)
-        finally:
-            self._exit()
+        suffix = self._suffix(type(frame), source, const)
+        extra = {"frame": type(frame).__name__, "group": type(frame).__name__ + suffix, "source": source}
+        if const_name:
+            extra[const_name] = str(const)
+        for name, topic in fields:
+            value = getattr(frame, name)
+            if value is not None:
+                self._add(topic + suffix, np.asarray(value), frame.t_device, frame.t_host, None,
+                          dict(extra, field=name), base=topic)
+        self._maybe_end_chunk(frame.t_host)
 
     def flush(self) -> None:
         """Close the open chunk now and hand it to the OS."""
-        self._enter()
-        try:
-            self._end_chunk()
-        finally:
-            self._exit()
+        self._run(self._end_chunk)
 
     def poll(self) -> None:
         """Close the open chunk if it has been open for ``chunk_seconds`` of wall time (call when idle)."""
@@ -330,8 +367,12 @@ class DemoWriter:
             channel = self._register(topic, array, interp, extra, base or topic)
         if array.shape != channel.shape:
             raise DemoError(f"{topic}: message of shape {array.shape}, the stream holds {channel.shape}")
+        if not 0.0 <= t_host < MAX_TIME_S:  # NaN fails too
+            t_host = self._replace(topic, "t_host", t_host, time.time())
+        if not (math.isnan(t_device) or abs(t_device) < MAX_TIME_S):
+            t_device = self._replace(topic, "t_device", t_device, math.nan)
         payload = HEADER.pack(t_device, t_host) + array.astype(channel.dtype, copy=False).tobytes()
-        host_ns = max(0, int(t_host * 1e9))
+        host_ns = int(t_host * 1e9)
         device_ns = int(t_device * 1e9) if math.isfinite(t_device) and t_device >= 0 else host_ns
         self._mcap.add_message(channel.id, log_time=host_ns, data=payload, publish_time=device_ns,
                                sequence=channel.sequence)
@@ -341,12 +382,24 @@ class DemoWriter:
         if self._chunk_t0 is None:
             self._chunk_t0 = t_host
 
+    def _replace(self, topic: str, clock: str, value: float, by: float) -> float:
+        """Count (and warn once per topic and clock) a clock value MCAP cannot hold; returns ``by``."""
+        counts = self.replaced.setdefault(topic, {})
+        if clock not in counts:
+            log.warning("%s: %s: %s = %r s is not a time in seconds (0 to %.3g s); written as %s, and counted in the "
+                        "metadata's timestamps_replaced", self.path, topic, clock, value, MAX_TIME_S,
+                        "no device time" if clock == "t_device" else "the host's clock now")
+        counts[clock] = counts.get(clock, 0) + 1
+        return by
+
     def _register(self, topic: str, array: np.ndarray, interp: str | None, extra: dict[str, str],
                   base: str) -> _Channel:
         spec = _spec_for(base, array, interp)
         if spec.interp not in INTERPOLATIONS:
             raise DemoError(f"{topic}: unknown interpolation {spec.interp!r}; expected {', '.join(INTERPOLATIONS)}")
         dtype = np.dtype(spec.dtype)
+        if dtype.kind not in RAW_KINDS or dtype.itemsize == 0:
+            raise DemoError(f"{topic}: arrays of dtype {dtype} cannot be stored; expected numbers, bools or strings")
         schema = json.dumps({"dtype": dtype.str, "shape": list(spec.shape), "header": "<dd t_device t_host [s]"})
         schema_id = self._mcap.register_schema(name=ENCODING, encoding=ENCODING, data=schema.encode())
         meta = {"dtype": dtype.str, "shape": json.dumps(list(spec.shape)), "interp": spec.interp, **extra}

@@ -20,11 +20,23 @@ from t2r_toolkit.sensors.zmq_link import DROPPED, MAX_MESSAGE
 
 
 def _push():
+    """A tracker's PUSH socket; `_send` gives up on a message after 50 ms without a reader (while reconnecting)."""
     import zmq
 
     sock = zmq.Context.instance().socket(zmq.PUSH)
+    sock.setsockopt(zmq.SNDTIMEO, 50)
     port = sock.bind_to_random_port("tcp://127.0.0.1")
     return sock, f"tcp://127.0.0.1:{port}"
+
+
+def _send(sock, message: bytes) -> bool:
+    import zmq
+
+    try:
+        sock.send(message)
+        return True
+    except zmq.Again:
+        return False
 
 
 def _pose_message(frame_id: float, t_device: float, k: int = 0) -> bytes:
@@ -112,8 +124,7 @@ def test_a_10_mb_pose_message_is_refused_counted_and_the_stream_goes_on():
             push.send(huge)
             frames, k = [], 1
             while len(frames) < 5 and time.monotonic() - t < 5.0:
-                push.send(_pose_message(k, 1.0 + k / 30), copy=True)
-                k += 1
+                k += _send(push, _pose_message(k, 1.0 + k / 30))
                 if (f := drv.read(timeout=0.05)) is not None:
                     frames.append(f)
             elapsed = time.monotonic() - t
@@ -135,8 +146,7 @@ def test_manus_lines_over_the_cap_are_refused_and_the_glove_goes_on(caplog):
             push.send(b"0," * 100_000)  # one 200 kB line, as a broken bridge might send
             frames, k, t = [], 1, time.monotonic()
             while len(frames) < 5 and time.monotonic() - t < 5.0:
-                push.send(lines.line(k)[1].encode())
-                k += 1
+                k += _send(push, lines.line(k)[1].encode())
                 if (f := drv.read(timeout=0.05)) is not None:
                     frames.append(f)
     finally:
