@@ -33,8 +33,10 @@ TOUCH = {"P1": 1.3, "P2": 1.3, "T1": 2.2, "T2": 2.2, "T3": 2.2}
 """[s] when the scripted human starts touching each region."""
 
 
-def scripted_pick(path: Path, seconds: float = 4.0, rate: float = 60.0, pose_rate: float = 30.0, seed: int = 0) -> Path:
-    """Write a pick demonstration: hand motion and glove at ``rate``, object poses at ``pose_rate`` [Hz]."""
+def scripted_pick(path: Path, seconds: float = 4.0, rate: float = 60.0, pose_rate: float = 30.0, seed: int = 0,
+                  thresholds: bool = True) -> Path:
+    """Write a pick demonstration: hand motion and glove at ``rate``, object poses at ``pose_rate`` [Hz];
+    ``thresholds`` False leaves the glove's thresholds out of the metadata (collect then calibrates live)."""
     from t2r_toolkit.geometry import quat_from_matrix
     from t2r_toolkit.sim.scene import new_scene
     from t2r_toolkit.synth.human import GRASPS, build_human_hand
@@ -50,6 +52,8 @@ def scripted_pick(path: Path, seconds: float = 4.0, rate: float = 60.0, pose_rat
     rng = np.random.default_rng(seed)
     meta = {"task": "pick", "object": "cube", "seed": seed, "randomize": True, "layout": "juqiao_right",
             "tactile_thresholds": {"groups": {"fingertip": 8.0, "palm": 8.0}, "baseline": [2.0] * 256}}
+    if not thresholds:
+        del meta["tactile_thresholds"]
     with DemoWriter(path, metadata=meta) as out:
         t0 = 1000.0
         for k in range(int(seconds * rate)):

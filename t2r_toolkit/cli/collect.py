@@ -3,9 +3,11 @@
 Runs `t2r_toolkit.collect.Collector`: the sources (default: the synthetic demonstrator) are retargeted to every
 ``--hand``, each hand is simulated with the tracked object, and the viewer (http://127.0.0.1:PORT) shows the
 region contacts against the human's touch. Episodes are one MCAP each in ``--out``; recording starts at once
-(``--wait-for-start``: when Start is pressed in the viewer). Ctrl-C or SIGTERM finalises the open episode (a
-second signal closes its file at once); a summary per episode is printed at the end, and a note when the sources
-ended before ``--duration`` or ``--episodes`` was reached.
+(``--wait-for-start``: when Start is pressed in the viewer). Ctrl-C, SIGTERM or SIGHUP (the terminal or SSH
+session went away) finalises the open episode (a second signal closes its file at once); a summary per episode is
+printed as its file is closed, and a note when the sources ended before ``--duration`` or ``--episodes`` was
+reached. A file that cannot be written (the folder, a full disk) stops the collection: that episode is never
+reported kept, and the command exits 2 with one line saying why.
 """
 
 from __future__ import annotations
@@ -13,7 +15,6 @@ from __future__ import annotations
 import logging
 import math
 import signal
-import sys
 import threading
 import time
 from pathlib import Path
@@ -21,7 +22,7 @@ from typing import TYPE_CHECKING, Annotated, Any, TextIO
 
 import typer
 
-from t2r_toolkit.cli.output import emit_json, stdout_to_stderr
+from t2r_toolkit.cli.output import HANGUP_SIGNALS, emit_json, say, stdout_to_stderr
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.retarget import DEFAULT as DEFAULT_RETARGETER
 
@@ -78,9 +79,14 @@ def collect(
         if json_out:
             emit_json([s.as_dict() for s in summaries], file=stdout)
     for note in shortfall_notes(options, summaries, collector.stop_reason):
-        typer.echo(f"note: {note}", err=True)
+        say(f"note: {note}", err=True)
     kept = [s for s in summaries if s.kept]
-    typer.echo(f"{len(kept)} episode(s) kept in {out} (stopped: {collector.stop_reason})", err=True)
+    say(f"{len(kept)} episode(s) kept in {out} (stopped: {collector.stop_reason})", err=True)
+    failed = next((s.error for s in summaries if s.error), None) or collector.recorder.error
+    if failed is not None:
+        from t2r_toolkit.demo.format import DemoError
+
+        raise DemoError(f"recording failed: {failed} (the file keeps what reached the disk; not kept)")
 
 
 def _run(options, *, viewer: bool, host: str, port: int, stdout: TextIO | None, quiet: bool
@@ -104,16 +110,17 @@ def _run(options, *, viewer: bool, host: str, port: int, stdout: TextIO | None, 
         if server is not None:
             server.stop()
         raise
-    collector.on_summary = None if stdout is None else lambda s: typer.echo("\n".join(s.lines()), file=stdout)
+    # every line through `say`: after SIGHUP the terminal may be gone, and the files must still be finalised
+    collector.on_summary = None if stdout is None else lambda s: say("\n".join(s.lines()), file=stdout)
     if server is not None:
         shown = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
-        typer.echo(f"viewer: http://{shown}:{server.get_port()}", err=True)
+        say(f"viewer: http://{shown}:{server.get_port()}", err=True)
         if host not in ("127.0.0.1", "localhost", "::1"):
-            typer.echo(f"note: the viewer listens on {host or 'every interface'}: other machines can open it", err=True)
+            say(f"note: the viewer listens on {host or 'every interface'}: other machines can open it", err=True)
         if options.auto_start:
-            typer.echo("recording; Stop, Keep and Discard in the viewer, Ctrl-C to finish", err=True)
+            say("recording; Stop, Keep and Discard in the viewer, Ctrl-C to finish", err=True)
         else:
-            typer.echo("press Start in the viewer to record an episode; Ctrl-C to finish", err=True)
+            say("press Start in the viewer to record an episode; Ctrl-C to finish", err=True)
 
     def on_signal(signum: int, _frame: Any) -> None:
         if collector.stop_reason is not None:  # second signal: close the file now
@@ -123,8 +130,8 @@ def _run(options, *, viewer: bool, host: str, port: int, stdout: TextIO | None, 
 
     previous = {}
     if threading.current_thread() is threading.main_thread():
-        # with a real robot a hang-up (a closed terminal) must end in torque off too
-        for sig in (signal.SIGINT, signal.SIGTERM) + ((signal.SIGHUP,) if options.robot else ()):
+        for name in HANGUP_SIGNALS:  # a hang-up (a closed terminal) finalises like SIGTERM, and turns a robot off
+            sig = getattr(signal, name)
             previous[sig] = signal.signal(sig, on_signal)
     progress = None if quiet else _Progress(collector)
     try:
@@ -178,8 +185,8 @@ class _Progress:
     def _run(self) -> None:
         start = time.monotonic()
         while not self._stop.wait(PROGRESS_INTERVAL) and self.collector.stop_reason is None:
-            sys.stderr.write(progress_line(time.monotonic() - start, self.collector.status()) + "\n")
-            sys.stderr.flush()
+            if not say(progress_line(time.monotonic() - start, self.collector.status()), err=True):
+                return  # the terminal is gone
 
 
 def progress_line(elapsed: float, status: dict) -> str:

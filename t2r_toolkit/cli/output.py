@@ -55,3 +55,33 @@ def stdout_to_stderr() -> Iterator[TextIO]:
             real.close()
             os.dup2(saved, out_fd)
             os.close(saved)
+
+
+def say(text: str, *, err: bool = False, end: str = "\n", file: TextIO | None = None) -> bool:
+    """Write a line to stdout (stderr with ``err``, or ``file``); False, and nothing raised, once the terminal is
+    gone (after SIGHUP the terminal of a dropped SSH session fails every write): a recording still finalises its
+    files then."""
+    stream = file if file is not None else sys.stderr if err else sys.stdout
+    try:
+        stream.write(text + end)
+        stream.flush()
+        return True
+    except (OSError, ValueError):  # EIO / EPIPE, or a closed stream
+        _discard(stream)
+        return False
+
+
+def _discard(stream) -> None:
+    """Send what is still buffered for a dead terminal, and all later output, to the null device (else every later
+    write, and the flush at exit, fails again)."""
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, stream.fileno())
+        os.close(null)
+    except (OSError, ValueError):
+        pass
+
+
+HANGUP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+"""The signals after which ``collect`` and ``sensors record`` finalise their files (SIGHUP: the SSH session or
+terminal went away)."""

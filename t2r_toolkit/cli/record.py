@@ -1,10 +1,12 @@
 """``t2r sensors record URI... --out FILE.mcap``: record every source into one demonstration file.
 
 Each source runs in its own thread (``driver.read`` -> `DemoWriter.write_frame`); the main thread
-shows progress on stderr and stops on ``--duration``, Ctrl-C/SIGTERM (a second signal closes the
-file at once) or when every source has ended. A device that disappears ends its thread with a
+shows progress on stderr and stops on ``--duration``, Ctrl-C/SIGTERM/SIGHUP (a second signal closes
+the file at once) or when every source has ended. A device that disappears ends its thread with a
 warning and the recording goes on. The file is always finalised; the driver statistics go into
 its metadata (``driver_stats``). Driver options ride on the URI: ``pose-dir:ob_in_cam?rate=15``.
+A file that cannot be written (folder, disk full) ends the recording with one error line and exit 2;
+the file keeps what reached the disk.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
+
+from t2r_toolkit.cli.output import HANGUP_SIGNALS, say
 
 if TYPE_CHECKING:  # imported when the command runs: listing the commands stays cheap
     from t2r_toolkit.demo import DemoWriter
@@ -90,8 +94,12 @@ def _pump(driver: Driver, uri: str, writer: DemoWriter, stop: threading.Event) -
             if frame is not None:
                 try:
                     writer.write_frame(frame, source=uri)
-                except DemoError:
-                    return  # the writer was closed (second signal)
+                except DemoError as exc:
+                    if writer.error is None and not writer.closed:  # this frame only (a stream changed shape)
+                        driver.stats.count(f"not recorded: {exc}", "dropped")
+                        continue
+                    stop.set()  # the file failed (disk full, ...), or a second signal closed it
+                    return
     finally:
         try:
             driver.close()
@@ -114,7 +122,7 @@ def record(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress on stderr.")] = False,
 ) -> None:
     """Record sources into one MCAP demonstration until --duration, Ctrl-C/SIGTERM or the sources end."""
-    from t2r_toolkit.demo import DemoWriter
+    from t2r_toolkit.demo import DemoError, DemoWriter
     from t2r_toolkit.sensors.base import SensorError, open_driver
 
     attachments: dict[str, bytes] = {}
@@ -141,7 +149,12 @@ def record(
                            for uri, d in drivers}
     metadata["recorded_at"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
 
-    writer = DemoWriter(out, metadata=metadata, attachments=attachments, chunk_seconds=chunk_seconds)
+    try:
+        writer = DemoWriter(out, metadata=metadata, attachments=attachments, chunk_seconds=chunk_seconds)
+    except BaseException:
+        for _, d in drivers:
+            d.close()
+        raise
     stop = threading.Event()
     reason = ["sources ended"]
 
@@ -154,7 +167,8 @@ def record(
 
     previous = {}
     if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for name in HANGUP_SIGNALS:
+            sig = getattr(signal, name)
             previous[sig] = signal.signal(sig, on_signal)
     threads = [threading.Thread(target=_pump, args=(d, uri, writer, stop), name=f"record {uri}", daemon=True)
                for uri, d in drivers]
@@ -170,7 +184,10 @@ def record(
                 break
             if not any(t.is_alive() for t in threads):
                 break
-            writer.poll()
+            try:
+                writer.poll()
+            except DemoError:
+                break  # the file failed: reported below
             if not quiet and now >= next_progress:
                 _progress(now - start, writer)
                 next_progress += PROGRESS_INTERVAL
@@ -180,18 +197,26 @@ def record(
             t.join(JOIN_TIMEOUT)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        if not writer.closed:
-            writer.add_metadata({"driver_stats": {uri: d.stats.as_dict() for uri, d in drivers},
-                                 "stopped_by": reason[0], "recorded_s": round(time.monotonic() - start, 3)})
-        writer.close()
+        try:
+            if not writer.closed:
+                writer.add_metadata({"driver_stats": {uri: d.stats.as_dict() for uri, d in drivers},
+                                     "stopped_by": reason[0], "recorded_s": round(time.monotonic() - start, 3)})
+            writer.close()
+        except DemoError:
+            pass  # writer.error says why: reported below
     counts = writer.counts
     if not quiet:
         _progress(time.monotonic() - start, writer)
-    typer.echo(f"{out}: {sum(counts.values())} messages in {len(counts)} streams ({reason[0]})", err=True)
+    if writer.error is not None:
+        raise DemoError(f"recording failed: {writer.error} ({sum(counts.values())} messages recorded; the file keeps "
+                        "those that reached the disk, read_demo recovers them)")
+    replaced = "; clocks not in seconds, replaced: " + ", ".join(
+        f"{topic} {clock} x{n}" for topic, clocks in writer.replaced.items() for clock, n in clocks.items())
+    say(f"{out}: {sum(counts.values())} messages in {len(counts)} streams ({reason[0]})"
+        + (replaced if writer.replaced else ""), err=True)
 
 
 def _progress(elapsed: float, writer: DemoWriter) -> None:
     counts = "  ".join(f"{topic} {n}" for topic, n in writer.counts.items()) or "(no frames yet)"
     end = "\r" if sys.stderr.isatty() else "\n"
-    sys.stderr.write(f"{elapsed:6.1f} s  {counts}{end}")
-    sys.stderr.flush()
+    say(f"{elapsed:6.1f} s  {counts}", err=True, end=end)

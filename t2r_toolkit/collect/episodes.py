@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -29,11 +29,17 @@ class EpisodeSummary:
     """``uri/stream`` -> times it went stale during the episode."""
     late_ticks: int
     dropped: int
+    error: str | None = None
+    """Why the file is not whole (never kept then; it holds what was written before), or None."""
+    timestamps_replaced: dict[str, dict[str, int]] = field(default_factory=dict)
+    """topic -> clock -> messages whose clock was not a time in seconds (written as none / the host's)."""
 
     def lines(self) -> list[str]:
-        state = "kept" if self.kept else "discarded"
+        state = "FAILED" if self.error else "kept" if self.kept else "discarded"
         out = [(f"episode {self.index}: {self.path.name} {state}, {self.duration_s:.1f} s, {self.ticks} ticks, "
                 f"stopped by {self.stopped_by}")]
+        if self.error:
+            out.append(f"  not kept: {self.error}")
         if not self.ticks:
             out.append("  no hand motion arrived: nothing was simulated")
         for label, h in self.hands.items():
@@ -45,6 +51,10 @@ class EpisodeSummary:
             out.append("  stale: " + ", ".join(f"{k} x{v}" for k, v in self.stale.items()))
         if self.late_ticks or self.dropped:
             out.append(f"  late ticks {self.late_ticks}, dropped frames {self.dropped}")
+        if self.timestamps_replaced:
+            out.append("  clocks not in seconds, replaced: " + ", ".join(
+                f"{topic} {clock} x{n}" for topic, clocks in self.timestamps_replaced.items()
+                for clock, n in clocks.items()))
         return out
 
     def as_dict(self) -> dict:
@@ -52,7 +62,7 @@ class EpisodeSummary:
         return plain({"index": self.index, "path": str(self.path), "kept": self.kept,
                       "duration_s": self.duration_s, "ticks": self.ticks, "stopped_by": self.stopped_by,
                       "hands": self.hands, "stale": self.stale, "late_ticks": self.late_ticks,
-                      "dropped": self.dropped})
+                      "dropped": self.dropped, "error": self.error, "timestamps_replaced": self.timestamps_replaced})
 
 
 def _pct(x: float) -> str:
@@ -72,3 +82,10 @@ class Episode:
         self.summary: EpisodeSummary | None = None
         self.touched = 0
         """Ticks that had the glove's touch (without any, agreement with the human is not scored)."""
+        self.result = None
+        """The recorder's `FileResult` of the episode's file."""
+        self.keep: bool | None = None
+        """The decision, once made (the summary is final once the file is closed too)."""
+        self.thresholds_written = False
+        self.next_progress = 0.0
+        """Episode time [s] of the next provisional ``collect_summary`` written to the file."""

@@ -19,8 +19,14 @@ import numpy as np
 
 from t2r_toolkit.collect.episodes import Episode, EpisodeSummary
 from t2r_toolkit.collect.hands import HandSim
-from t2r_toolkit.collect.options import PERIOD_FRAMES, STAGES, UNKNOWN_PERIOD_STALE_S, CollectOptions
-from t2r_toolkit.collect.recorder import Recorder
+from t2r_toolkit.collect.options import (
+    PERIOD_FRAMES,
+    PROGRESS_SUMMARY_S,
+    STAGES,
+    UNKNOWN_PERIOD_STALE_S,
+    CollectOptions,
+)
+from t2r_toolkit.collect.recorder import Recorder, check_folder
 from t2r_toolkit.collect.sources import LiveTouch, Source, pose_at
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.hands.spec import HUMAN_REGIONS
@@ -112,6 +118,7 @@ class Collector:
         needs = retargeter_needs(opt.retargeter)
         if needs.future:  # refused before any source opens
             build_retargeter(opt.retargeter, specs[0], live=True)
+        check_folder(opt.out)  # before any device is opened: a folder that cannot be written is one line
         self.recorder = Recorder()
         self.sources: list[Source] = []
         try:
@@ -165,6 +172,8 @@ class Collector:
         self._episode: Episode | None = None
         self._pending: Episode | None = None
         """A stopped episode waiting for keep or discard."""
+        self._closing: deque[Episode] = deque()
+        """Decided episodes whose files the recorder is still closing (reported, in order, once it has)."""
         self._last_hand: tuple[int, int] = (-1, 0)
         self._last_glove: tuple[int, int] = (-1, 0)
         self._human9: np.ndarray | None = None
@@ -272,7 +281,6 @@ class Collector:
     def run(self) -> list[EpisodeSummary]:
         """Tick until stopped, --episodes kept or every source ended; returns the episode summaries."""
         opt = self.options
-        opt.out.mkdir(parents=True, exist_ok=True)
         for s in self.sources:
             s.start()
         self._started = start = time.monotonic()
@@ -311,6 +319,9 @@ class Collector:
                 last_k, k = k, k + 1
                 if all(s.ended for s in self.sources):
                     self.stop("sources ended")
+                elif self.recorder.error is not None:  # the disk is full, the folder went read-only, ...
+                    self.stop("recording failed")
+                self._report()
         finally:
             sys.setswitchinterval(interval)
             gc.unfreeze()
@@ -335,6 +346,7 @@ class Collector:
             s.stop()
         if not self.recorder.finish():
             log.warning("the recorder did not finish writing within 30 s")
+        self._report(final=True)
 
     def _tick(self, now: float, dt: float) -> None:
         t0, cpu0 = time.perf_counter(), time.thread_time()
@@ -462,7 +474,8 @@ class Collector:
     # -- episodes ---------------------------------------------------------------------------------------
     def _done(self) -> bool:
         n = self.options.episodes
-        return n is not None and sum(1 for s in self.summaries if s.kept) >= n
+        kept = sum(1 for s in self.summaries if s.kept) + sum(1 for ep in self._closing if ep.keep)
+        return n is not None and kept >= n
 
     def _commands(self, now: float) -> None:
         while True:
@@ -487,7 +500,8 @@ class Collector:
         """The next free ``episode_NNN.mcap`` in --out (never overwrites an earlier session's file)."""
         taken = [int(p.stem[len("episode_"):]) for p in self.options.out.glob("episode_*.mcap")
                  if p.stem[len("episode_"):].isdigit()]
-        used = [s.index for s in self.summaries] + ([self._pending.index] if self._pending else [])
+        used = ([s.index for s in self.summaries] + [ep.index for ep in self._closing]
+                + ([self._pending.index] if self._pending else []))
         index = max(taken + used, default=0) + 1
         return index, self.options.out / f"episode_{index:03d}.mcap"
 
@@ -498,8 +512,10 @@ class Collector:
                         self._scene_keys(), self.scene["source"])
         index, path = self._next_path()
         stale0 = {f"{s.uri}/{k}": st.stale_events for s in self.sources for k, st in list(s.streams.items())}
-        self._episode = Episode(index, path, now, stale0, self.late_ticks, self._dropped())
-        self.recorder.open(path, self._metadata())
+        self._episode = ep = Episode(index, path, now, stale0, self.late_ticks, self._dropped())
+        meta = self._metadata()
+        ep.thresholds_written = "tactile_thresholds" in meta
+        ep.result = self.recorder.open(path, meta)
         log.info("episode %d: recording to %s", index, path)
 
     def _metadata(self) -> dict:
@@ -531,6 +547,14 @@ class Collector:
         ep.t.append(now - ep.started)
         ep.human.append(human9)
         ep.ticks += 1
+        # what becomes known while recording goes into the file at once, so that a killed episode keeps it
+        if not ep.thresholds_written and self.touch.thresholds is not None:  # calibrated live just now
+            rec.metadata({"tactile_thresholds": self.touch.metadata()})
+            ep.thresholds_written = True
+        if now - ep.started >= ep.next_progress:
+            ep.next_progress += PROGRESS_SUMMARY_S
+            rec.metadata({"collect_summary": {**self._summary(ep, None, now, scored=False).as_dict(), "partial": True},
+                          "driver_stats": {s.uri: s.driver.stats.as_dict() for s in self.sources}})
 
     def _dropped(self) -> int:
         """Frames the drivers could not use (incomplete, corrupt, duplicated, out of order), all sources."""
@@ -542,17 +566,32 @@ class Collector:
 
     def _end_episode(self, reason: str, *, keep: bool | None) -> None:
         """Finalise the open episode's file; ``keep`` None leaves keep-or-discard to a later request."""
-        from t2r_toolkit.eval.metrics import evaluate_contacts
-
         ep, self._episode = self._episode, None
         if ep is None:
             return
-        now = time.monotonic()
-        t = np.asarray(ep.t, float)
-        human9 = np.asarray(ep.human, bool).reshape(-1, len(HUMAN_REGIONS))
+        summary = self._summary(ep, reason, time.monotonic())
+        meta = {"collect_summary": summary.as_dict(), "stopped_by": reason,
+                "driver_stats": {s.uri: s.driver.stats.as_dict() for s in self.sources}}
+        th = self.touch.metadata()
+        if th is not None:
+            meta["tactile_thresholds"] = th
+        self.recorder.close(meta)
+        ep.summary = summary
+        self._pending = ep
+        log.info("episode %d: %d ticks in %.1f s (%s)", ep.index, ep.ticks, summary.duration_s, reason)
+        if keep is not None:
+            self._decide(keep)
+
+    def _summary(self, ep: Episode, reason: str | None, now: float, *, scored: bool = True) -> EpisodeSummary:
+        """The episode so far; ``scored`` False leaves out the contact agreement (cheap, for the provisional one)."""
+        from t2r_toolkit.eval.metrics import evaluate_contacts
+
+        if scored:
+            t = np.asarray(ep.t, float)
+            human9 = np.asarray(ep.human, bool).reshape(-1, len(HUMAN_REGIONS))
         hands = {}
         for h in self.hands:
-            robot = np.asarray(ep.robot.get(h.label, []), bool).reshape(-1, len(h.regions))
+            robot = np.asarray(ep.robot.get(h.label, []), bool).reshape(-1, len(h.regions)) if scored else ()
             if len(robot) and ep.touched:
                 row = evaluate_contacts(robot, human9[:, h.human_index], t).row()
             else:  # no ticks, or no glove: nothing to agree with
@@ -571,32 +610,39 @@ class Collector:
                     stale[f"{s.uri}/{k}"] = n
             if s.silent:
                 stale[f"{s.uri}/(no frames)"] = 1
-        summary = EpisodeSummary(ep.index, ep.path, True, now - ep.started, ep.ticks, reason, hands, stale,
-                                 self.late_ticks - ep.late0, self._dropped() - ep.dropped0)
-        meta = {"collect_summary": summary.as_dict(), "stopped_by": reason,
-                "driver_stats": {s.uri: s.driver.stats.as_dict() for s in self.sources}}
-        th = self.touch.metadata()
-        if th is not None:
-            meta["tactile_thresholds"] = th
-        self.recorder.close(meta)
-        ep.summary = summary
-        self._pending = ep
-        log.info("episode %d: %d ticks in %.1f s (%s)", ep.index, ep.ticks, summary.duration_s, reason)
-        if keep is not None:
-            self._decide(keep)
+        return EpisodeSummary(ep.index, ep.path, True, now - ep.started, ep.ticks, reason, hands, stale,
+                              self.late_ticks - ep.late0, self._dropped() - ep.dropped0)
 
     def _decide(self, keep: bool) -> None:
         ep, self._pending = self._pending, None
         if ep is None:
             return
-        summary = replace(ep.summary, kept=keep)
+        ep.keep = keep
         if not keep:
             self.recorder.delete(ep.path)
-        self.summaries.append(summary)
-        if self.on_summary is not None:
-            self.on_summary(summary)
+        self._closing.append(ep)
         if keep and self._done():
             self.stop(f"--episodes {self.options.episodes} reached")
+        self._report()
+
+    def _report(self, *, final: bool = False) -> None:
+        """Summarise the decided episodes, in order, once the recorder has closed their files: a file that failed
+        is never reported kept. ``final``: the recorder has finished; a file still open then failed too."""
+        while self._closing:
+            ep = self._closing[0]
+            done = ep.result.done.is_set()
+            if not done and not final:
+                return
+            self._closing.popleft()
+            error = ep.result.error if done else f"{ep.path}: the recorder did not finish writing it"
+            summary = replace(ep.summary, kept=bool(ep.keep) and error is None, error=error if ep.keep else None,
+                              timestamps_replaced=ep.result.timestamps_replaced)
+            self.summaries.append(summary)
+            if self.on_summary is not None:
+                try:
+                    self.on_summary(summary)
+                except Exception as exc:  # noqa: BLE001 - a report that cannot be shown must not stop the loop
+                    log.warning("episode %d: the summary callback failed: %s: %s", ep.index, type(exc).__name__, exc)
 
     # -- status -----------------------------------------------------------------------------------------
     def status(self) -> dict:

@@ -20,6 +20,9 @@ PERIOD_FRAMES = 10
 """Frames before a stream's period is trusted for staleness ..."""
 UNKNOWN_PERIOD_STALE_S = 0.5
 """... until then a stream is stale after this long without a frame [s]."""
+PROGRESS_SUMMARY_S = 5.0
+"""[s] of episode time between the provisional ``collect_summary`` records written into the open episode file
+(the first at its first tick), so that an episode killed outright (SIGKILL, power) keeps its counts."""
 
 
 @dataclass(frozen=True)

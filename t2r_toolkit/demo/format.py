@@ -181,7 +181,7 @@ class DemoWriter:
         except DemoError:
             self._close_file()
             raise
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - any failure to write ends the writer (module docstring)
             raise self._failed(exc) from None
 
     # -- context and closing ----------------------------------------------------------------------
@@ -232,7 +232,7 @@ class DemoWriter:
             self._file.flush()
             if self.fsync:
                 os.fsync(self._file.fileno())
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - as in _run
             raise self._failed(exc) from None
         self._closed = True
         self._file.close()
@@ -267,7 +267,7 @@ class DemoWriter:
             work(*args)
         except DemoError:
             raise
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - any failure to write ends the writer, with its reason
             raise self._failed(exc) from None
         finally:
             self._exit()
