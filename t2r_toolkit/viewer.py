@@ -4,13 +4,22 @@ viser has no MJCF loader, so `MjView` builds a triangle mesh per geom (primitive
 geoms from the model's own vertices) under a frame per body; `update(data)` moves only the body frames (a
 handful of messages per tick, not one per geom). Several hands side by side are several `MjView`s with
 different ``offset``s under different roots. The server binds 127.0.0.1 unless told otherwise (viser's own
-default is every interface).
+default is every interface), and takes WebSocket connections only from its own page (`OriginCheck`): the viewer's
+buttons start, stop and discard episodes, and any web page open in the same browser could otherwise drive them.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import ipaddress
+import logging
+import socket
+import threading
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
+from http import HTTPStatus
+from typing import Any
+from urllib.parse import urlsplit
 
 import mujoco
 import numpy as np
@@ -23,12 +32,131 @@ EXTRA = (230, 40, 40)         # the robot touches where the human does not
 IDLE = (120, 150, 200)        # no contact on either side
 
 
+log = logging.getLogger(__name__)
+
+
 def serve(host: str = "127.0.0.1", port: int = 8080):
-    """A viser server on ``host:port`` (loopback by default; port 0 picks a free one)."""
+    """A viser server on ``host:port`` (loopback by default; port 0 picks a free one) that refuses WebSocket
+    connections from any page but its own (`OriginCheck`)."""
     import viser
 
-    server = viser.ViserServer(host=host, port=port, verbose=False)
-    return server
+    started = []
+    try:
+        with checked_handshakes(OriginCheck(host)):
+            started.append(viser.ViserServer(host=host, port=port, verbose=False))
+    except BaseException:
+        for server in started:  # it serves without the check: never leave it running
+            server.stop()
+        raise
+    return started[0]
+
+
+class OriginCheck:
+    """Accepts a WebSocket handshake only from the viewer's own page, as a browser names it in ``Origin``.
+
+    Browsers send ``Origin`` with every WebSocket handshake, and a page cannot forge it. Accepted: an ``http(s)``
+    origin on the port the connection came to, whose host is ``localhost``, a loopback address, the address the
+    connection came to (the page was loaded from this server at that address), the ``host`` the server was given,
+    or this machine's name. Refused with 403: any other page (``http://evil.example``, or a page of another server
+    on this machine), a DNS name that merely points here (DNS rebinding), and a handshake without ``Origin``
+    (not a browser page; a program on this machine could delete the files directly anyway). Plain HTTP requests
+    (the page and its scripts) are served to anyone, as before.
+    """
+
+    def __init__(self, host: str):
+        wildcard = host in ("", "0.0.0.0", "::")
+        self.names = {"localhost"} | ({host.lower()} if host and not wildcard else set())
+        if wildcard or not _is_loopback(host):  # other machines may open it by this machine's name
+            self.names |= {socket.gethostname().lower(), socket.getfqdn().lower()}
+        self._refused: set[str] = set()
+
+    def allows(self, origin: str | None, local_address: tuple) -> bool:
+        """Whether a page from ``origin`` may connect to this server at ``local_address`` (host, port, ...)."""
+        if not origin:
+            return False
+        try:
+            url = urlsplit(origin)
+            origin_port = url.port or {"http": 80, "https": 443}.get(url.scheme)
+        except ValueError:
+            return False
+        host = (url.hostname or "").lower()
+        if url.scheme not in ("http", "https") or not host or origin_port != local_address[1]:
+            return False
+        if host in self.names:
+            return True
+        try:
+            ip = ipaddress.ip_address(host)
+        except ValueError:
+            return False  # a DNS name we were not given: it may point here only to reach this server
+        local = ipaddress.ip_address(str(local_address[0]).split("%")[0])
+        local = getattr(local, "ipv4_mapped", None) or local
+        return ip.is_loopback or ip == local
+
+    def __call__(self, connection: Any, request: Any) -> Any:
+        """websockets' ``process_request``: None lets the handshake go on, a response refuses it."""
+        if request.headers.get("Upgrade", "").lower() != "websocket":
+            return None
+        origin = request.headers.get("Origin")
+        if self.allows(origin, connection.local_address):
+            return None
+        if origin not in self._refused:  # once per origin: a hostile page may retry in a loop
+            self._refused.add(str(origin))
+            log.warning("viewer: refused a connection from %s: only the viewer's own page may connect",
+                        f"the page {origin}" if origin else "a program that names no page (no Origin)")
+        return connection.respond(HTTPStatus.FORBIDDEN, "this viewer takes connections from its own page only\n")
+
+
+_HOOK = threading.Lock()
+
+
+@contextmanager
+def checked_handshakes(check) -> Iterator[None]:
+    """Run ``check(connection, request)`` (a websockets ``process_request``) before every handshake of the viser
+    servers started inside this block.
+
+    viser (1.1) has no public hook on its handshake: its server thread calls ``websockets.asyncio.server.serve(...,
+    process_request=its_http_handler)`` (again with the next port while one is taken), and `ViserServer.__init__`
+    returns once that server listens. So, for the length of this block only, that one public function is wrapped
+    to put ``check`` in front of viser's handler. Should viser stop calling it (an upgrade), this raises instead of
+    serving a viewer that any page can drive; ``tests/test_viewer_origin.py`` shows the wrapping still works.
+    """
+    import websockets.asyncio.server as ws
+
+    original = ws.serve
+    calls = []
+
+    def serve(*args: Any, process_request: Any = None, **kwargs: Any) -> Any:
+        calls.append(1)
+
+        def guarded(connection: Any, request: Any) -> Any:
+            refused = check(connection, request)
+            if refused is not None or process_request is None:
+                return refused
+            return process_request(connection, request)
+
+        return original(*args, process_request=guarded, **kwargs)
+
+    with _HOOK:
+        ws.serve = serve
+        try:
+            yield
+        finally:
+            ws.serve = original
+    if not calls:
+        import viser
+
+        from t2r_toolkit.errors import T2RError
+
+        raise T2RError(f"viser {viser.__version__} no longer starts its server through websockets.asyncio.server."
+                       "serve, so the viewer cannot refuse other pages' connections; pip install viser==1.1.1 (the version "
+                       "t2r_toolkit.viewer.checked_handshakes was written for), or run without the viewer")
+
+
+def _is_loopback(host: str) -> bool:
+    try:
+        return host == "localhost" or ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
 
 
 def geom_mesh(model: mujoco.MjModel, geom: int) -> trimesh.Trimesh | None:
