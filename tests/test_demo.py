@@ -245,23 +245,103 @@ def test_truncated_file_reads_up_to_its_last_complete_chunk(tmp_path):
             np.testing.assert_array_equal(demo["/human/taxels"].data[:, 0], np.arange(got) % 256)
 
 
-def test_corrupt_chunk_stops_the_read_there(tmp_path):
+def _chunked(path: Path, compression: str, n: int = 100) -> list:
+    """``n`` messages at 100 Hz in 10-message chunks; the chunk index of the finished file."""
     from mcap.reader import make_reader
 
-    path = tmp_path / "full.mcap"
-    with DemoWriter(path, chunk_seconds=0.1, compression="none") as w:
-        for i in range(100):
+    with DemoWriter(path, chunk_seconds=0.1, compression=compression) as w:
+        for i in range(n):
             w.write("/robot/targets", np.full(4, float(i)), math.nan, 10.0 + i * 0.01)
     with open(path, "rb") as f:
-        chunks = make_reader(f).get_summary().chunk_indexes
-    data = bytearray(path.read_bytes())
-    c = chunks[3]
-    data[c.chunk_start_offset + c.chunk_length - 5] ^= 0xFF  # a flipped byte in the 4th chunk's payload
+        return make_reader(f).get_summary().chunk_indexes
+
+
+def _messages_of(chunk) -> np.ndarray:
+    first = round((chunk.message_start_time / 1e9 - 10.0) / 0.01)
+    return np.arange(first, round((chunk.message_end_time / 1e9 - 10.0) / 0.01) + 1)
+
+
+# where in a chunk record a byte is flipped: its payload (the end), its CRC, the length of its compression's name,
+# the record's opcode and length fields (then where the next record starts is lost too)
+FLIPS = {"payload": lambda c: c.chunk_start_offset + c.chunk_length - 5, "crc": lambda c: c.chunk_start_offset + 33,
+         "name length": lambda c: c.chunk_start_offset + 38, "opcode": lambda c: c.chunk_start_offset,
+         "length": lambda c: c.chunk_start_offset + 2}
+
+
+@pytest.mark.parametrize("compression", ["none", "zstd"])
+@pytest.mark.parametrize("where", list(FLIPS))
+def test_a_flipped_byte_in_a_chunk_skips_that_chunk_only(tmp_path, compression, where, caplog):
+    """Before: reading stopped at the damaged chunk, the later ones were lost."""
+    path = tmp_path / "full.mcap"
+    chunks = _chunked(path, compression)
+    assert len(chunks) >= 8
+    clean = path.read_bytes()
+    for k in (1, 4, len(chunks) - 1):  # one in the middle, the last
+        data = bytearray(clean)
+        data[FLIPS[where](chunks[k])] ^= 0x5A
+        path.write_bytes(bytes(data))
+        with caplog.at_level(logging.WARNING, logger="t2r_toolkit.demo"):
+            demo = read_demo(path)
+        expected = np.setdiff1d(np.arange(100), _messages_of(chunks[k]))
+        got = demo["/robot/targets"].data[:, 0]
+        np.testing.assert_array_equal(got, expected.astype(float), err_msg=f"chunk {k}")
+        assert demo.complete and len(demo.damaged) == 1 and demo.lost == len(_messages_of(chunks[k]))
+        a, b = demo.damaged[0]
+        assert a == chunks[k].chunk_start_offset and b > a
+        assert "damaged: skipped 1 stretch(es) of bytes" in caplog.text
+
+
+def test_a_damaged_chunk_in_a_file_cut_short_is_skipped_too(tmp_path):
+    path = tmp_path / "full.mcap"
+    chunks = _chunked(path, "zstd")
+    data = bytearray(path.read_bytes()[:chunks[6].chunk_start_offset + 40])  # a crash inside the 7th chunk
+    data[chunks[2].chunk_start_offset + chunks[2].chunk_length - 5] ^= 0xFF
     path.write_bytes(bytes(data))
     demo = read_demo(path)
-    assert not demo.complete
-    expected = round((chunks[2].message_end_time / 1e9 - 10.0) / 0.01) + 1
-    assert len(demo["/robot/targets"]) == expected
+    assert not demo.complete and len(demo.damaged) == 1 and demo.lost is None  # no footer: no count to compare
+    kept = np.concatenate([_messages_of(c) for i, c in enumerate(chunks[:6]) if i != 2])
+    np.testing.assert_array_equal(demo["/robot/targets"].data[:, 0], kept.astype(float))
+
+
+def _with_channel_metadata(tmp_path: Path, name: str, meta: dict) -> Path:
+    """A file whose one channel carries ``meta`` (crafted: the writer never writes such a channel)."""
+    from mcap.writer import Writer
+
+    from t2r_toolkit.demo.format import ENCODING, HEADER
+
+    path = tmp_path / name
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start(profile="t2r", library="test")
+        schema = w.register_schema(name=ENCODING, encoding=ENCODING, data=b"{}")
+        cid = w.register_channel(topic="/robot/targets", message_encoding=ENCODING, schema_id=schema, metadata=meta)
+        w.add_message(cid, log_time=0, publish_time=0, data=HEADER.pack(math.nan, 1.0) + np.zeros(4).tobytes())
+        w.finish()
+    return path
+
+
+@pytest.mark.parametrize(("meta", "message"), [
+    ({"shape": "[4]"}, "no 'dtype' in its metadata (keys: shape)"),
+    ({"dtype": "O", "shape": "[4]"}, "dtype 'O' cannot be read from raw bytes"),
+    ({"dtype": "<f8", "shape": "[4"}, "shape '[4' is not a list of sizes"),
+    ({"dtype": "<f8", "shape": "[-4]"}, "shape '[-4]' is not a list of sizes"),
+    ({"dtype": "<f8", "shape": "[1e9, 1e9]"}, "shape '[1e9, 1e9]' is not a list of sizes"),
+    ({"dtype": "<f8", "shape": "[100000, 100000]"}, "is not a list of sizes"),
+    ({"dtype": "float128x", "shape": "[4]"}, "dtype 'float128x' is not a numpy dtype"),
+    ({"dtype": "<f8"}, "no 'shape' in its metadata"),
+])
+def test_crafted_channel_metadata_is_a_one_line_demo_error(tmp_path, meta, message):
+    """Before: KeyError / ValueError / TypeError tracebacks from numpy."""
+    path = _with_channel_metadata(tmp_path, "crafted.mcap", meta)
+    with pytest.raises(DemoError) as err:
+        read_demo(path)
+    assert str(err.value).startswith(f"{path}: channel '/robot/targets': ") and message in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_the_writer_refuses_arrays_it_could_not_read_back(tmp_path):
+    with DemoWriter(tmp_path / "o.mcap") as w, pytest.raises(DemoError, match="dtype object cannot be stored"):
+        w.write("/notes", np.array([{"a": 1}], dtype=object), t_host=1.0)
 
 
 def test_close_from_a_signal_handler_mid_write_finishes_the_file(tmp_path):

@@ -170,3 +170,31 @@ def test_info_without_a_layout_and_on_a_bad_file(tmp_path):
     bad.write_text("nope")
     result = CliRunner().invoke(demo_app, ["info", str(bad)])
     assert result.exit_code != 0 and isinstance(result.exception, T2RError)
+
+
+def test_info_reports_a_damaged_chunk_and_a_crafted_channel_in_one_line(tmp_path):
+    """The real CLI: a flipped byte is reported (and the rest read); bad channel metadata is one error line."""
+    from conftest import run_t2r
+    from mcap.reader import make_reader
+    from test_demo import _with_channel_metadata
+
+    path = tmp_path / "d.mcap"
+    _taxel_demo(path, {})
+    with open(path, "rb") as f:
+        chunk = make_reader(f).get_summary().chunk_indexes[0]
+    data = bytearray(path.read_bytes())
+    data[chunk.chunk_start_offset + chunk.chunk_length - 5] ^= 0xFF
+    path.write_bytes(bytes(data))
+    crafted = _with_channel_metadata(tmp_path, "crafted.mcap", {"dtype": "O", "shape": "[4]"})
+    damaged, json_out, bad = (run_t2r("demo", "info", str(path)), run_t2r("demo", "info", str(path), "--json"),
+                              run_t2r("demo", "info", str(crafted)))
+    read = read_demo(path)
+    lost = 200 - len(read["/human/taxels"])
+    assert damaged.code == 0 and lost > 0
+    first = damaged.out.splitlines()[0]
+    assert first == (f"{path}: complete; DAMAGED: 1 stretch(es) skipped (bytes {read.damaged[0][0]}-"
+                     f"{read.damaged[0][1]}), {lost} messages lost, the rest read")
+    assert json.loads(json_out.out)["messages_lost"] == lost
+    assert bad.code == 2 and "Traceback" not in bad.err
+    assert bad.err == f"error: {crafted}: channel '/robot/targets': dtype 'O' cannot be read from raw bytes; " \
+                      "expected numbers, bools or strings\n"

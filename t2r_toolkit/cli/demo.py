@@ -65,6 +65,8 @@ def describe(demo: Demo) -> dict[str, Any]:
     return {
         "file": str(demo.path),
         "complete": demo.complete,
+        "damaged": [{"start_byte": a, "end_byte": b} for a, b in demo.damaged],
+        "messages_lost": demo.lost,
         "duration_s": _finite(demo.duration),
         "messages": sum(len(s) for s in demo.streams.values()),
         "streams": streams,
@@ -86,6 +88,10 @@ def info(file: Annotated[Path, typer.Argument(help="A demonstration file (.mcap)
         emit_json(d)
         return
     state = "complete" if d["complete"] else "INCOMPLETE (no footer; read up to the last complete chunk)"
+    if d["damaged"]:
+        lost = "" if d["messages_lost"] is None else f", {d['messages_lost']} messages lost"
+        stretches = ", ".join(f"{s['start_byte']}-{s['end_byte']}" for s in d["damaged"])
+        state += f"; DAMAGED: {len(d['damaged'])} stretch(es) skipped (bytes {stretches}){lost}, the rest read"
     typer.echo(f"{d['file']}: {state}")
     typer.echo(f"duration {d['duration_s']} s, {len(d['streams'])} streams, {d['messages']} messages")
     rows = [(topic, s["messages"], "-" if s["rate_hz"] is None else f"{s['rate_hz']:.2f}", s["dtype"],

@@ -474,6 +474,11 @@ class Demo:
     path: Path | None = None
     complete: bool = True
     """False when the file had no footer (crash) and was read up to its last complete chunk."""
+    damaged: tuple[tuple[int, int], ...] = ()
+    """(first byte, end byte) of each stretch skipped as damaged (a chunk with a flipped byte: that chunk)."""
+    lost: int | None = 0
+    """Messages the file holds but could not be read (in damaged stretches); None when the file does not say how
+    many it holds (no footer)."""
 
     def __getitem__(self, topic: str) -> Stream:
         try:
@@ -574,78 +579,89 @@ def _resample_stream(s: Stream, grid: np.ndarray) -> Stream:
 
 
 # ------------------------------------------------------------------------------------------------
-class _ExactReader:
-    """A file whose reads return exactly the bytes asked for or raise: a short read means truncation."""
-
-    def __init__(self, f: Any):
-        self._f = f
-        self.pos = 0
-
-    def read(self, n: int = -1) -> bytes:
-        from mcap.exceptions import EndOfFile
-
-        data = self._f.read(n)
-        if n is not None and n >= 0 and len(data) != n:
-            raise EndOfFile()
-        self.pos += len(data)
-        return data
-
-
 def read_demo(path: str | os.PathLike) -> Demo:
-    """Read a demonstration file; a file cut short by a crash is read up to its last complete chunk.
+    """Read a demonstration file, past damage: a file cut short by a crash is read up to its last whole chunk, a
+    damaged chunk is skipped and counted (`Demo.damaged`, `Demo.lost`) and the chunks after it are read.
 
-    Reads sequentially (no summary or index needed), stops at the first incomplete or corrupt
-    record and logs a warning with how much was recovered. Not an MCAP file -> `DemoError`.
+    Reads sequentially (`t2r_toolkit.demo.scan`; no summary or index needed) and logs a warning with what was
+    recovered. Not an MCAP file, or a channel whose metadata does not say how to read it -> `DemoError`.
     """
-    from mcap.exceptions import EndOfFile, InvalidMagic
-    from mcap.records import Attachment, Channel, Footer, Message, Metadata
-    from mcap.stream_reader import StreamReader
+    from mcap.exceptions import InvalidMagic
+    from mcap.records import Attachment, Channel, Message, Metadata, Statistics
+
+    from t2r_toolkit.demo.scan import MAGIC as MAGIC_BYTES
+    from t2r_toolkit.demo.scan import Scan, scan
 
     path = Path(path)
-    try:
-        size = path.stat().st_size
-        f = open(path, "rb")  # noqa: SIM115
-    except OSError as exc:
-        raise DemoError(f"{path}: cannot open: {exc.strerror or exc}") from None
     channels: dict[int, Channel] = {}
     payloads: dict[int, list[bytes]] = {}
     meta_records: list[Metadata] = []
     attachments: dict[str, bytes] = {}
-    complete = False
-    good_pos, problem = 0, ""
-    with f:
-        raw = _ExactReader(f)
-        reader = StreamReader(raw, validate_crcs=True)
-        try:
-            for record in reader.records:
-                if isinstance(record, Message):
-                    payloads.setdefault(record.channel_id, []).append(record.data)
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Metadata):
-                    meta_records.append(record)
-                elif isinstance(record, Attachment):
-                    attachments[record.name] = bytes(record.data)
-                elif isinstance(record, Footer):
-                    complete = True
-                good_pos = raw.pos
-        except InvalidMagic:
-            raise DemoError(f"{path}: not an MCAP file (bad magic bytes)") from None
-        except Exception as exc:  # noqa: BLE001 - whatever a cut or corrupt record raises (EOF, CRC, zstd, struct)
-            if good_pos == 0:
-                raise DemoError(f"{path}: not an MCAP file ({type(exc).__name__})") from None
-            problem = "ends early" if isinstance(exc, (EndOfFile, struct.error)) else f"corrupt record: {exc}"
+    written: int | None = None
+    state = Scan()
+    try:
+        for record in scan(path, state):
+            if isinstance(record, Message):
+                payloads.setdefault(record.channel_id, []).append(record.data)
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Metadata):
+                meta_records.append(record)
+            elif isinstance(record, Attachment):
+                attachments[record.name] = bytes(record.data)
+            elif isinstance(record, Statistics):
+                written = record.message_count
+    except InvalidMagic:
+        raise DemoError(f"{path}: not an MCAP file (bad magic bytes)") from None
+    except OSError as exc:
+        raise DemoError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if state.end <= len(MAGIC_BYTES) and not state.complete:  # not even the header record
+        raise DemoError(f"{path}: not an MCAP file ({state.problem or 'nothing after the magic bytes'})")
+    unknown = sum(len(v) for cid, v in payloads.items() if cid not in channels)  # their channel was in a lost chunk
     streams, skipped = _decode_streams(channels, payloads, path)
     metadata = _decode_metadata(meta_records)
-    demo = Demo(streams, metadata, attachments, path, complete)
-    if not complete:
+    read = sum(len(v) for v in payloads.values())
+    lost = None if written is None else max(0, written - read) + unknown
+    demo = Demo(streams, metadata, attachments, path, state.complete, tuple(state.damaged), lost)
+    if state.damaged:
+        stretches = ", ".join(f"{a}-{b}" for a, b in state.damaged)
+        log.warning("%s: damaged: skipped %d stretch(es) of bytes (%s)%s; read everything else", path,
+                    len(state.damaged), stretches, "" if lost is None else f", {lost} messages lost")
+    if not state.complete:
         n = sum(len(s) for s in streams.values())
         log.warning("%s: incomplete file (%s, no footer): recovered %d messages in %d streams, %.2f s, "
-                    "up to byte %d of %d; the rest is lost", path, problem or "no footer", n, len(streams),
-                    demo.duration, good_pos, size)
+                    "up to byte %d of %d; the rest is lost", path, state.problem or "no footer", n, len(streams),
+                    demo.duration, state.end, path.stat().st_size)
     if skipped:
         log.warning("%s: skipped %d messages of the wrong size", path, skipped)
+    if unknown:
+        log.warning("%s: skipped %d messages whose channel was in a damaged stretch", path, unknown)
     return demo
+
+
+def channel_layout(topic: str, meta: Mapping[str, str], path: Path | str) -> tuple[np.dtype, tuple[int, ...]]:
+    """(dtype, per-message shape) from a channel's metadata; a `DemoError` naming the file, the channel and the
+    field when they do not describe raw array bytes."""
+    where = f"{path}: channel {topic!r}"
+    for key in ("dtype", "shape"):
+        if key not in meta:
+            raise DemoError(f"{where}: no {key!r} in its metadata (keys: {', '.join(meta) or 'none'})")
+    try:
+        dtype = np.dtype(meta["dtype"])
+    except (TypeError, ValueError, SyntaxError):
+        raise DemoError(f"{where}: dtype {meta['dtype']!r} is not a numpy dtype") from None
+    if dtype.kind not in RAW_KINDS or dtype.itemsize == 0:
+        raise DemoError(f"{where}: dtype {meta['dtype']!r} cannot be read from raw bytes; expected numbers, bools "
+                        "or strings")
+    try:
+        shape = json.loads(meta["shape"])
+    except (TypeError, ValueError):
+        shape = None
+    if (not isinstance(shape, list) or len(shape) > 32
+            or not all(isinstance(n, int) and not isinstance(n, bool) and 0 <= n < 2**31 for n in shape)
+            or math.prod(shape) * dtype.itemsize >= 2**31):
+        raise DemoError(f"{where}: shape {meta['shape']!r} is not a list of sizes, e.g. [21, 3]")
+    return dtype, tuple(shape)
 
 
 def _decode_streams(channels: dict, payloads: dict, path: Path) -> tuple[dict[str, Stream], int]:
@@ -656,9 +672,8 @@ def _decode_streams(channels: dict, payloads: dict, path: Path) -> tuple[dict[st
             log.warning("%s: skipping topic %s in encoding %r", path, channel.topic, channel.message_encoding)
             continue
         meta = dict(channel.metadata)
-        dtype = np.dtype(meta["dtype"])
-        shape = tuple(json.loads(meta["shape"]))
-        size = HEADER.size + dtype.itemsize * int(np.prod(shape, dtype=np.int64))
+        dtype, shape = channel_layout(channel.topic, meta, path)
+        size = HEADER.size + dtype.itemsize * math.prod(shape)
         chunks = payloads.get(cid, [])
         good = [p for p in chunks if len(p) == size]
         skipped += len(chunks) - len(good)
