@@ -199,7 +199,7 @@ class Recorder:
         message = str(exc) if isinstance(exc, DemoError) else f"{where}: {type(exc).__name__}: {exc}"
         if self.error is None:
             self.error = message
-        log.error("recorder: %s", message)
+        log.error("recorder: %s; the file keeps what reached the disk, nothing more is written to it", message)
         if result is not None and result.error is None:
             result.error = message
         self.writer = None
