@@ -186,15 +186,16 @@ def test_info_reports_a_damaged_chunk_and_a_crafted_channel_in_one_line(tmp_path
     data[chunk.chunk_start_offset + chunk.chunk_length - 5] ^= 0xFF
     path.write_bytes(bytes(data))
     crafted = _with_channel_metadata(tmp_path, "crafted.mcap", {"dtype": "O", "shape": "[4]"})
-    damaged, json_out, bad = (run_t2r("demo", "info", str(path)), run_t2r("demo", "info", str(path), "--json"),
-                              run_t2r("demo", "info", str(crafted)))
+    runner = CliRunner()
+    damaged, json_out = runner.invoke(demo_app, ["info", str(path)]), runner.invoke(demo_app, ["info", str(path), "--json"])
+    bad = run_t2r("demo", "info", str(crafted))  # the real command line: its error handler prints the one line
     read = read_demo(path)
     lost = 200 - len(read["/human/taxels"])
-    assert damaged.code == 0 and lost > 0
-    first = damaged.out.splitlines()[0]
+    assert damaged.exit_code == 0 and lost > 0
+    first = damaged.stdout.splitlines()[0]
     assert first == (f"{path}: complete; DAMAGED: 1 stretch(es) skipped (bytes {read.damaged[0][0]}-"
                      f"{read.damaged[0][1]}), {lost} messages lost, the rest read")
-    assert json.loads(json_out.out)["messages_lost"] == lost
+    assert json.loads(json_out.stdout)["messages_lost"] == lost
     assert bad.code == 2 and "Traceback" not in bad.err
     assert bad.err == f"error: {crafted}: channel '/robot/targets': dtype 'O' cannot be read from raw bytes; " \
                       "expected numbers, bools or strings\n"
