@@ -280,7 +280,8 @@ class DemoWriter:
             self._owner = None
             self._lock.release()
 
-    def _end_chunk_and(self, write, *args: Any) -> None:
+    def _between_chunks(self, write, *args: Any) -> None:
+        """A metadata or attachment record: after the open chunk, and handed to the OS at once (a crash keeps it)."""
         self._end_chunk()
         write(*args)
         self._mcap.flush()
@@ -292,11 +293,11 @@ class DemoWriter:
             record = {str(k): dumps(v) for k, v in values.items()}  # NaN as null: the record stays JSON
         except TypeError as exc:
             raise DemoError(f"{self.path}: metadata: {exc}") from None
-        self._run(self._end_chunk_and, self._mcap.add_metadata, METADATA_RECORD, record)
+        self._run(self._between_chunks, self._mcap.add_metadata, METADATA_RECORD, record)
 
     def add_attachment(self, name: str, data: bytes, media_type: str | None = None) -> None:
         now = time.time_ns()
-        self._run(self._end_chunk_and, self._mcap.add_attachment, now, now, name, media_type or _media_type(name),
+        self._run(self._between_chunks, self._mcap.add_attachment, now, now, name, media_type or _media_type(name),
                   bytes(data))
 
     # -- messages --------------------------------------------------------------------------------
