@@ -98,8 +98,8 @@ def figure(root: Path, demo: Path, out: Path, frame: int | None = None) -> None:
     import pyarrow.parquet as pq
     from PIL import Image, ImageDraw
 
-    from t2r_toolkit.demo.format import read_demo
     from t2r_toolkit.demo.metadata import DemoMetadata
+    from t2r_toolkit.demo.reader import read_demo
     from t2r_toolkit.export.dataset import episode_rows, read_info
     from t2r_toolkit.export.episode import episode_cameras
     from t2r_toolkit.export.render import FrameRenderer, with_cameras

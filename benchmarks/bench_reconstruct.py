@@ -21,8 +21,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from t2r_toolkit.demo.format import read_demo
 from t2r_toolkit.demo.metadata import DemoMetadata
+from t2r_toolkit.demo.reader import read_demo
 from t2r_toolkit.plugins import get_plugins
 from t2r_toolkit.retarget.offline import retarget_keypoints
 from t2r_toolkit.sim.objects import scene_builder

@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from t2r_toolkit.demo.format import HEADER, DemoWriter, read_demo
+from t2r_toolkit.demo.format import HEADER, DemoWriter
+from t2r_toolkit.demo.reader import read_demo
 from t2r_toolkit.types import HandMotionFrame, ObjectPoseFrame, TaxelFrame
 
 SECONDS = 60.0

@@ -110,7 +110,7 @@ def pooled(rows: list[dict]) -> dict:
 
 
 def keep_table(seeds, tmp: Path) -> dict:
-    from t2r_toolkit.demo.format import read_demo
+    from t2r_toolkit.demo.reader import read_demo
     from t2r_toolkit.sensors.touch import human_touch
     from t2r_toolkit.synth import synthesize
 

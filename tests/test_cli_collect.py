@@ -9,7 +9,7 @@ import pytest
 from conftest import t2r
 from test_collect import scripted_pick
 
-from t2r_toolkit.demo import read_demo
+from t2r_toolkit.demo.reader import read_demo
 
 
 @pytest.fixture(scope="module")

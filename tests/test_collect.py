@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 
 from t2r_toolkit.collect import CollectOptions, Collector
-from t2r_toolkit.demo.format import DemoWriter, read_demo
+from t2r_toolkit.demo.format import DemoWriter
+from t2r_toolkit.demo.reader import read_demo
 from t2r_toolkit.plugins import get_plugins
 from t2r_toolkit.sensors.base import Driver
 from t2r_toolkit.sim.reconstruct import Reconstructor

@@ -17,7 +17,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from t2r_toolkit.demo.format import Demo, DemoError, DemoWriter, Stream, best_clock, read_demo
+from t2r_toolkit.demo.format import DemoError, DemoWriter
+from t2r_toolkit.demo.model import Demo, Stream, best_clock
+from t2r_toolkit.demo.reader import read_demo
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.geometry import slerp
 from t2r_toolkit.types import ChannelsFrame, HandMotionFrame, JointsFrame, ObjectPoseFrame, TaxelFrame

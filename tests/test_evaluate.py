@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from conftest import t2r
 
-from t2r_toolkit.demo.format import DemoWriter, read_demo
+from t2r_toolkit.demo.format import DemoWriter
 from t2r_toolkit.demo.prepare import zero_order_hold
+from t2r_toolkit.demo.reader import read_demo
 from t2r_toolkit.eval.evaluate import evaluate_demo, summary_rows
 from t2r_toolkit.eval.metrics import evaluate_contacts
 from t2r_toolkit.plugins import get_plugins

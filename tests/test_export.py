@@ -337,7 +337,8 @@ def test_the_recordings_camera_is_used_when_it_has_one():
 
 
 def test_a_failing_demonstration_loses_only_itself(demos, spec, tmp_path):
-    from t2r_toolkit.demo.format import DemoWriter, read_demo
+    from t2r_toolkit.demo.format import DemoWriter
+    from t2r_toolkit.demo.reader import read_demo
 
     broken = tmp_path / "no_task.mcap"  # a recording whose metadata cannot rebuild its scene
     demo = read_demo(demos[0])

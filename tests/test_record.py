@@ -17,7 +17,8 @@ from typer.testing import CliRunner
 
 from t2r_toolkit.cli.demo import app as demo_app
 from t2r_toolkit.cli.record import record, split_options
-from t2r_toolkit.demo.format import DemoWriter, read_demo
+from t2r_toolkit.demo.format import DemoWriter
+from t2r_toolkit.demo.reader import read_demo
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.sensors.manus import ManusEmulator
 from t2r_toolkit.sensors.pose import PoseEmulator

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from t2r_toolkit.collect.recorder import Recorder
-from t2r_toolkit.demo import read_demo
+from t2r_toolkit.demo.reader import read_demo
 from t2r_toolkit.sensors.manus import ManusEmulator
 from t2r_toolkit.sensors.pose import PoseEmulator, emulated_T_cam_obj
 

@@ -13,7 +13,7 @@ from t2r_toolkit.cli.output import emit_json, table
 from t2r_toolkit.cli.synth import synth
 
 if TYPE_CHECKING:
-    from t2r_toolkit.demo import Demo
+    from t2r_toolkit.demo.model import Demo
 
 log = logging.getLogger(__name__)
 
@@ -81,7 +81,7 @@ def describe(demo: Demo) -> dict[str, Any]:
 def info(file: Annotated[Path, typer.Argument(help="A demonstration file (.mcap).")],
          as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False) -> None:
     """Streams (messages, rate, gaps), duration, metadata keys, attachments and human contact fractions."""
-    from t2r_toolkit.demo import read_demo
+    from t2r_toolkit.demo.reader import read_demo
 
     d = describe(read_demo(file))
     if as_json:

@@ -25,7 +25,7 @@ import typer
 from t2r_toolkit.cli.output import HANGUP_SIGNALS, say
 
 if TYPE_CHECKING:  # imported when the command runs: listing the commands stays cheap
-    from t2r_toolkit.demo import DemoWriter
+    from t2r_toolkit.demo.format import DemoWriter
     from t2r_toolkit.sensors.base import Driver
 
 log = logging.getLogger(__name__)
@@ -73,7 +73,7 @@ def _named_or_attached(value: str | None, attachments: dict[str, bytes]) -> str 
 
 def _pump(driver: Driver, uri: str, writer: DemoWriter, stop: threading.Event) -> None:
     """One source's thread: read frames into the writer until stop, end of source or device gone."""
-    from t2r_toolkit.demo import DemoError
+    from t2r_toolkit.demo.format import DemoError
     from t2r_toolkit.sensors.base import DeviceGone
 
     try:
@@ -122,7 +122,7 @@ def record(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress on stderr.")] = False,
 ) -> None:
     """Record sources into one MCAP demonstration until --duration, Ctrl-C/SIGTERM or the sources end."""
-    from t2r_toolkit.demo import DemoError, DemoWriter
+    from t2r_toolkit.demo.format import DemoError, DemoWriter
     from t2r_toolkit.sensors.base import SensorError, open_driver
 
     attachments: dict[str, bytes] = {}

@@ -193,7 +193,8 @@ def replay(
                                           "print every goal instead.")] = False,
 ) -> None:
     """Play a demonstration's retargeted trajectory on the real hand and record its joint states and touch."""
-    from t2r_toolkit.demo import DemoWriter, read_demo
+    from t2r_toolkit.demo.format import DemoWriter
+    from t2r_toolkit.demo.reader import read_demo
     from t2r_toolkit.errors import T2RError
     from t2r_toolkit.plugins import get_plugins
     from t2r_toolkit.robot.base import open_robot
@@ -283,7 +284,7 @@ def _report(plan, result, recording, bus_s, controller, off, path) -> None:
                    f"p95 {_deg(tr.p95)}, max {_deg(tr.max)}")
     typer.echo(off)
     if path is not None:
-        from t2r_toolkit.demo import read_demo
+        from t2r_toolkit.demo.reader import read_demo
 
         counts = {t: len(s) for t, s in read_demo(path).streams.items()}
         typer.echo(f"recorded {path}: " + ", ".join(f"{t} {n}" for t, n in counts.items()))

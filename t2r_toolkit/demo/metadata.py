@@ -13,7 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from t2r_toolkit.demo.format import Demo, DemoError
+from t2r_toolkit.demo.format import DemoError
+from t2r_toolkit.demo.model import Demo
 
 
 @dataclass(frozen=True)

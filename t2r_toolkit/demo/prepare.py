@@ -16,8 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from t2r_toolkit.demo.format import Demo, DemoError, read_demo
+from t2r_toolkit.demo.format import DemoError
 from t2r_toolkit.demo.metadata import DemoMetadata
+from t2r_toolkit.demo.model import Demo
+from t2r_toolkit.demo.reader import read_demo
 
 MOTION = ("/human/keypoints", "/human/wrist", "/object/pose")
 """The streams every prepared demonstration has: hand motion and the object's tracked pose."""

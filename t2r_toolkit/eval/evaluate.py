@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from t2r_toolkit.demo.format import Demo
+from t2r_toolkit.demo.model import Demo
 from t2r_toolkit.demo.prepare import prepare, zero_order_hold
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.eval.metrics import ContactEvaluation, aggregate, evaluate_contacts, object_motion_error

@@ -124,7 +124,7 @@ def retarget_demo(demo, hand: HandSpec | str, options: RetargetOptions | None = 
                   progress: Progress | None = None) -> RetargetResult:
     """Retarget a demonstration (a `Demo` or an MCAP path): its hand-motion streams of the hand's side
     (``/human/keypoints``, ``/human/wrist``), and ``/object/pose`` when ``obstacle`` is given."""
-    from t2r_toolkit.demo.format import read_demo
+    from t2r_toolkit.demo.reader import read_demo
 
     if not hasattr(demo, "streams"):
         demo = read_demo(demo)

@@ -26,7 +26,8 @@ from t2r_toolkit.errors import T2RError
 from t2r_toolkit.types import ChannelsFrame
 
 if TYPE_CHECKING:
-    from t2r_toolkit.demo import Demo, DemoWriter
+    from t2r_toolkit.demo.format import DemoWriter
+    from t2r_toolkit.demo.model import Demo
     from t2r_toolkit.robot.controller import Cycle
 
 log = logging.getLogger(__name__)
@@ -151,7 +152,7 @@ def replay_path(demo_path: str | Path) -> Path:
 def with_replay(demo: Demo | str | Path, replay: Demo | str | Path) -> Demo:
     """``demo`` with the robot streams (``/robot/...``) of its replay recording added, and the replay's metadata
     under ``replay``: the input `t2r_toolkit.eval.evaluate.evaluate_demo` scores tactile fidelity on."""
-    from t2r_toolkit.demo import read_demo
+    from t2r_toolkit.demo.reader import read_demo
 
     demo = demo if hasattr(demo, "streams") else read_demo(demo)
     replay = replay if hasattr(replay, "streams") else read_demo(replay)

@@ -26,7 +26,7 @@ from t2r_toolkit.errors import T2RError
 from t2r_toolkit.retarget import DEFAULT as DEFAULT_RETARGETER
 
 if TYPE_CHECKING:
-    from t2r_toolkit.demo import Demo
+    from t2r_toolkit.demo.model import Demo
     from t2r_toolkit.hands.spec import HandSpec
     from t2r_toolkit.robot.controller import HandController
     from t2r_toolkit.robot.recording import DemoClock

@@ -18,7 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from t2r_toolkit.demo.format import FRAME_FIELDS, Demo, DemoError, Stream, read_demo
+from t2r_toolkit.demo.format import FRAME_FIELDS, DemoError
+from t2r_toolkit.demo.model import Demo, Stream
+from t2r_toolkit.demo.reader import read_demo
 from t2r_toolkit.sensors.base import Driver, SensorError, truthy
 from t2r_toolkit.types import Frame
 

@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from t2r_toolkit.demo.format import Demo
 from t2r_toolkit.demo.metadata import DemoMetadata
+from t2r_toolkit.demo.model import Demo
 from t2r_toolkit.errors import T2RError, UnknownNameError
 from t2r_toolkit.sensors.layout import TactileLayout, Thresholds, binarize, load_layout, recording_thresholds
 

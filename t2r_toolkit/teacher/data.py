@@ -230,7 +230,7 @@ def teacher_data_from_demos(demos: str | Path | Sequence[str | Path], spec: Hand
                             object: str | None = None, rate_hz: float = 30.0, reference: str = "kinematic:contact",
                             progress: Callable[[str, int, int], None] | None = None) -> TeacherData:
     """`TeacherData` from demonstration files: all of one task and one object (``object=None``: the demos')."""
-    from t2r_toolkit.demo.format import read_demo
+    from t2r_toolkit.demo.reader import read_demo
     from t2r_toolkit.tasks import get_task
 
     files = demo_files(demos)

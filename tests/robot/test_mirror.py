@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from t2r_toolkit.collect import CollectOptions, Collector
-from t2r_toolkit.demo import read_demo
+from t2r_toolkit.demo.reader import read_demo
 from t2r_toolkit.robot.config import robot_config
 from t2r_toolkit.robot.dynamixel import TickMap
 from t2r_toolkit.robot.safety import JointLimits

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 from conftest import run_t2r
 
-from t2r_toolkit.demo import DemoWriter, read_demo
+from t2r_toolkit.demo.format import DemoWriter
+from t2r_toolkit.demo.reader import read_demo
 from t2r_toolkit.robot.controller import HandController
 from t2r_toolkit.robot.recording import DemoClock, ReplayRecording, TactileReaders, replay_path, with_replay
 from t2r_toolkit.robot.replay import plan_replay, play, tracking_error

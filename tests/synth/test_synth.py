@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from t2r_toolkit.demo.format import read_demo
+from t2r_toolkit.demo.reader import read_demo
 from t2r_toolkit.errors import ConfigError, T2RError, UnknownNameError
 from t2r_toolkit.sensors.base import open_driver
 from t2r_toolkit.sensors.touch import human_touch

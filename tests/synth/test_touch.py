@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from t2r_toolkit.demo.format import read_demo
+from t2r_toolkit.demo.reader import read_demo
 from t2r_toolkit.errors import ConfigError
 from t2r_toolkit.sensors.touch import human_touch
 from t2r_toolkit.synth import SynthConfig, load_synth_config, synthesize
