@@ -313,7 +313,7 @@ def test_a_remote_retargeter_gives_the_local_targets_and_raises_its_errors(pick)
 def test_the_view_matches_hands_by_label_while_one_has_no_target_yet(pick, tmp_path):
     """A tick publishes only the hands that have a target; the viewer must not draw one hand with another's poses
     (LEAP and Allegro have different bodies: that raised IndexError, or drew silently wrong)."""
-    from t2r_toolkit.collect.loop import HandView, LiveState
+    from t2r_toolkit.collect.state import HandView, LiveState
     from t2r_toolkit.collect.view import CollectView
     from t2r_toolkit.viewer import serve
 

@@ -24,7 +24,8 @@ pose the simulations held), ``/human/contacts`` (9,) bool (the live binarised to
 offline `Reconstructor` fed the recorded targets, poses and dt reproduces the recorded contacts exactly.
 
 Modules: `options` (`CollectOptions`, constants), `sources` (`Source`, `LiveTouch`), `hands` (`RetargetWorker`,
-`HandSim`), `recorder` (`Recorder`), `episodes` (`EpisodeSummary`), `loop` (`Collector`, `LiveState`); the viewer
+`HandSim`), `recorder` (`Recorder`), `episodes` (`EpisodeSummary`), `loop` (`Collector`), `control` (its episodes), `state`
+(`Timings`, `LiveState`); the viewer
 is `t2r_toolkit.collect.view`.
 """
 
@@ -35,19 +36,21 @@ from t2r_toolkit.lazy import lazy_exports
 if TYPE_CHECKING:
     from t2r_toolkit.collect.episodes import EpisodeSummary
     from t2r_toolkit.collect.hands import HandSim, RetargetWorker
-    from t2r_toolkit.collect.loop import Collector, HandView, LiveState, Timings
+    from t2r_toolkit.collect.loop import Collector
     from t2r_toolkit.collect.options import DEFAULT_RATE_HZ, DEFAULT_SOURCE, STAGES, CollectOptions
     from t2r_toolkit.collect.recorder import Recorder
     from t2r_toolkit.collect.sources import LiveTouch, Source, StreamState
+    from t2r_toolkit.collect.state import HandView, LiveState, Timings
 
 # the loop (MuJoCo, the retargeters) loads on first use: `t2r --help` reads only `options`' defaults
 __getattr__, __dir__ = lazy_exports(__name__, {
     "episodes": ("EpisodeSummary",),
     "hands": ("HandSim", "RetargetWorker"),
-    "loop": ("Collector", "HandView", "LiveState", "Timings"),
+    "loop": ("Collector",),
     "options": ("DEFAULT_RATE_HZ", "DEFAULT_SOURCE", "STAGES", "CollectOptions"),
     "recorder": ("Recorder",),
     "sources": ("LiveTouch", "Source", "StreamState"),
+    "state": ("HandView", "LiveState", "Timings"),
 })
 
 __all__ = ["DEFAULT_RATE_HZ", "DEFAULT_SOURCE", "STAGES", "CollectOptions", "Collector", "EpisodeSummary", "HandSim",
