@@ -28,11 +28,20 @@ def read_toml(path: Path | str, what: str) -> dict:
     """The parsed TOML table of ``path``; ``what`` names the kind of file in errors ("hand file")."""
     path = Path(str(path))
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_bytes().decode("utf-8"))
     except FileNotFoundError:
         raise ConfigError(str(path), "", f"no such {what}") from None
+    except IsADirectoryError:
+        raise ConfigError(str(path), "", f"is a folder, not a {what}") from None
+    except PermissionError:
+        raise ConfigError(str(path), "", f"cannot read the {what}: permission denied") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(path.name, "", f"not a text (UTF-8) {what}: byte {exc.start} is "
+                          f"0x{exc.object[exc.start]:02x}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path.name, "", f"not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(path.name, "", "not valid TOML: arrays or tables nested too deeply") from None
 
 
 def validate(model: type[M], raw: dict, path: Path | str) -> M:

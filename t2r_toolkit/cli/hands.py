@@ -17,13 +17,17 @@ if TYPE_CHECKING:
 app = typer.Typer(help="Robot hands: list, show, check, and scaffold a new hand plugin.", no_args_is_help=True)
 
 
-def get_hand_spec(name_or_path: str) -> HandSpec:
-    """A registered hand by name or alias, or a hand file by path."""
+ALLOW_OUTSIDE_HELP = "Let a hand file given by path read a model (and meshes, includes) outside its own folder."
+
+
+def get_hand_spec(name_or_path: str, *, allow_outside: bool = False) -> HandSpec:
+    """A registered hand by name or alias, or a hand file by path (its model inside its folder unless
+    ``allow_outside``)."""
     from t2r_toolkit.hands.spec import load_hand_spec
 
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.is_file():
-        return load_hand_spec(path)
+        return load_hand_spec(path, allow_outside=allow_outside)
     return get_plugins().hands.get(name_or_path)
 
 
@@ -41,13 +45,16 @@ def list_hands(as_json: bool = typer.Option(False, "--json", help="Print JSON.")
 
 
 @app.command("show")
-def show(name: str = typer.Argument(..., help="Hand name, alias or path to a hand file.")) -> None:
+def show(
+    name: str = typer.Argument(..., help="Hand name, alias or path to a hand file."),
+    allow_outside: bool = typer.Option(False, "--allow-outside", help=ALLOW_OUTSIDE_HELP),
+) -> None:
     """Joints with limits, the keypoint map, tactile regions with their geoms and human pairs."""
     import numpy as np
 
     from t2r_toolkit.hands.model import build_hand
 
-    spec = get_hand_spec(name)
+    spec = get_hand_spec(name, allow_outside=allow_outside)
     hand = build_hand(spec)
     typer.echo(f"{spec.name} ({spec.side} hand, {spec.dof} DoF) from {spec.file}")
     if spec.description:
@@ -69,22 +76,31 @@ def show(name: str = typer.Argument(..., help="Hand name, alias or path to a han
 
 
 @app.command("check")
-def check(name_or_path: str = typer.Argument(..., help="Hand name, alias or path to a hand file.")) -> None:
-    """Compile the hand, resolve every name, check its kinematics. Exit 0 when sound, 2 otherwise."""
+def check(
+    name_or_path: str = typer.Argument(..., help="Hand name, alias or path to a hand file."),
+    allow_outside: bool = typer.Option(False, "--allow-outside", help=ALLOW_OUTSIDE_HELP),
+) -> None:
+    """Compile the hand, resolve every name, check its kinematics against Pinocchio's and what every stage
+    needs (tactile regions, collision geometry, fingertips). Exit 0 when usable (warnings on stderr), 2 otherwise."""
     from t2r_toolkit.hands.check import check_hand
 
     try:
-        spec = get_hand_spec(name_or_path)
+        spec = get_hand_spec(name_or_path, allow_outside=allow_outside)
     except ConfigErrors as exc:
         _report(exc.errors)
     except ConfigError as exc:
         _report([exc])
-    result = check_hand(spec)  # build warnings (dropped meshes, ...) go to the log
+    result = check_hand(spec)
+    for warning in dict.fromkeys(result.warnings):
+        typer.echo(f"warning: {warning}", err=True)
     if not result.ok:
         _report(result.problems)
     facts = result.facts
+    cross = facts["crosscheck"]
+    fk = (f"FK = Pinocchio's within {cross['max_error_m'] * 1e3:.3f} mm at {cross['frames']} frames"
+          if cross["frames"] else "FK not cross-checked")
     typer.echo(f"{spec.name}: ok ({facts['dof']} DoF, {len(facts['regions'])} tactile regions, "
-               f"{facts['bodies']} bodies, {facts['geoms']} geoms)")
+               f"{facts['bodies']} bodies, {facts['geoms']} geoms; {fk})")
 
 
 def _report(problems: list[ConfigError]) -> None:

@@ -18,6 +18,8 @@ import mujoco
 import numpy as np
 
 from t2r_toolkit.errors import ConfigError, ConfigErrors, T2RError
+from t2r_toolkit.hands.mjcf import check_mjcf_files
+from t2r_toolkit.hands.names import resolve_names
 from t2r_toolkit.hands.spec import HandSpec
 from t2r_toolkit.hands.urdf import prepare_urdf
 
@@ -53,14 +55,18 @@ def _fail(spec: HandSpec, field_: str, message: str) -> ConfigError:
 
 def load_model_spec(spec: HandSpec, report: BuildReport) -> mujoco.MjSpec:
     """The hand's model file as an MjSpec, without any toolkit additions."""
-    path = spec.model_path
+    path = spec.contained(spec.model_path, "model", "model file")
     if not path.is_file():
         raise _fail(spec, "model", f"model file not found: {path}")
     suffix = path.suffix.lower()
     if suffix == ".urdf":
         return _load_urdf(spec, path, report)
     if suffix == ".xml":
-        mj = mujoco.MjSpec.from_file(str(path))
+        check_mjcf_files(spec, path)  # well-formed, and every file it reads inside the hand's folder
+        try:
+            mj = mujoco.MjSpec.from_file(str(path))
+        except ValueError as exc:
+            raise _fail(spec, "model", f"MuJoCo cannot read {path.name}: {_first_line(exc)}") from None
         _check_mjcf_meshes(spec, mj, path, report)
         return mj
     raise _fail(spec, "model", f"unsupported model type {path.suffix!r}; expected .xml (MJCF) or .urdf")
@@ -68,7 +74,7 @@ def load_model_spec(spec: HandSpec, report: BuildReport) -> mujoco.MjSpec:
 
 def _load_urdf(spec: HandSpec, path: Path, report: BuildReport) -> mujoco.MjSpec:
     drop = spec.collision.drop_missing_meshes
-    prepared = prepare_urdf(path, drop_missing_meshes=drop)
+    prepared = prepare_urdf(path, drop_missing_meshes=drop, inside=None if spec.allow_outside else spec.folder)
     if prepared.missing_meshes and not drop:
         names = ", ".join(f"{link}: {mesh}" for link, mesh in prepared.missing_meshes)
         raise _fail(spec, "model", f"{len(prepared.missing_meshes)} collision mesh(es) missing ({names}); "
@@ -81,7 +87,7 @@ def _load_urdf(spec: HandSpec, path: Path, report: BuildReport) -> mujoco.MjSpec
     try:
         mj = mujoco.MjSpec.from_string(prepared.xml)
     except Exception as exc:
-        raise _fail(spec, "model", f"MuJoCo cannot read the URDF: {exc}") from None
+        raise _fail(spec, "model", f"MuJoCo cannot read the URDF: {_first_line(exc)}") from None
     mj.modelfiledir = str(path.parent)
     # a URDF carries no integrator: use the implicit one, stable with stiff position actuators
     mj.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -101,6 +107,10 @@ def _load_urdf(spec: HandSpec, path: Path, report: BuildReport) -> mujoco.MjSpec
         report.added_sites.append(link)
     report.mimic_joints = {j: leader for j, (leader, _, _) in prepared.mimic.items()}
     return mj
+
+
+def _first_line(exc: Exception) -> str:
+    return " ".join(str(exc).split("\n")[:2]).strip()
 
 
 def _check_mjcf_meshes(spec: HandSpec, mj: mujoco.MjSpec, path: Path, report: BuildReport) -> None:
@@ -129,8 +139,6 @@ def hand_mjspec(spec: HandSpec, *, base: BaseMode = "fixed", report: BuildReport
 
     Raises `ConfigErrors` listing every name of the hand file that the model does not have.
     """
-    from t2r_toolkit.hands.check import resolve_names
-
     report = report if report is not None else BuildReport()
     mj = load_model_spec(spec, report)
     problems = resolve_names(spec, mj)
@@ -309,5 +317,5 @@ def build_hand(spec: HandSpec, *, base: BaseMode = "fixed") -> HandModel:
     try:
         model = mj.compile()
     except Exception as exc:
-        raise _fail(spec, "model", f"MuJoCo cannot compile the model: {exc}") from None
+        raise _fail(spec, "model", f"MuJoCo cannot compile the model: {_first_line(exc)}") from None
     return HandModel(spec, model, report=report)

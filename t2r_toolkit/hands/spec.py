@@ -14,6 +14,7 @@ import numpy as np
 from pydantic import Field, PrivateAttr, field_validator, model_validator
 
 from t2r_toolkit.config import StrictModel, read_toml, validate
+from t2r_toolkit.errors import ConfigError
 from t2r_toolkit.hands.robot_section import RobotConfig
 
 HUMAN_REGIONS = ("T1", "T2", "T3", "T4", "T5", "P1", "P2", "P3", "P4")
@@ -21,10 +22,23 @@ HUMAN_REGIONS = ("T1", "T2", "T3", "T4", "T5", "P1", "P2", "P3", "P4")
 
 NUM_HUMAN_KEYPOINTS = 21
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-Quat = Annotated[list[float], Field(min_length=4, max_length=4)]
-PositiveFloat = Annotated[float, Field(gt=0)]
-NonNegFloat = Annotated[float, Field(ge=0)]
+# Every number of a hand file is finite (``inf``/``nan`` are valid TOML floats: refused here) and within a range
+# that a real hand can have; an out-of-range value is a one-line error naming the field.
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Vec3 = Annotated[list[Annotated[float, Field(allow_inf_nan=False, ge=-1.0, le=1.0)]],
+                 Field(min_length=3, max_length=3)]
+"""A position [m] within a metre of its frame's origin."""
+Quat = Annotated[list[Finite], Field(min_length=4, max_length=4)]
+Angles = Annotated[list[Annotated[float, Field(allow_inf_nan=False, ge=-2 * np.pi, le=2 * np.pi)]],
+                   Field(min_length=3, max_length=3)]
+"""Roll, pitch, yaw [rad] within one turn either way."""
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Gain = Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)]
+"""A stiffness, gain or force (0, 1e6]."""
+Damping = Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False)]
+MAX_SCALE = 10.0
+"""Largest human-to-robot scale: a robot hand ten times the human's."""
 
 
 class Pose(StrictModel):
@@ -32,7 +46,7 @@ class Pose(StrictModel):
 
     pos: Vec3 = [0.0, 0.0, 0.0]
     quat: Quat | None = None
-    rpy: Vec3 | None = None
+    rpy: Angles | None = None
 
     @model_validator(mode="after")
     def _one_rotation(self) -> Pose:
@@ -65,28 +79,28 @@ class Base(StrictModel):
     body: str
     mount: Pose = Pose()
     """T_wrist_base: the pose of ``body`` in the human wrist (operator) frame."""
-    position_kp: PositiveFloat = 2000.0
+    position_kp: Gain = 2000.0
     """Floating-base translation gain [N/m] (the arm is stiff)."""
-    rotation_kp: PositiveFloat = 50.0
+    rotation_kp: Gain = 50.0
     """Floating-base rotation gain [N m / rad]."""
 
 
 class JointGains(StrictModel):
-    kp: PositiveFloat | None = None
-    kv: NonNegFloat | None = None
-    force_limit: PositiveFloat | None = None
+    kp: Gain | None = None
+    kv: Damping | None = None
+    force_limit: Gain | None = None
 
 
 class Actuators(StrictModel):
     """Position actuators added on every joint of ``joints`` (order = action order)."""
 
-    kp: PositiveFloat
+    kp: Gain
     """Position gain [N m / rad]."""
-    kv: NonNegFloat = 0.0
+    kv: Damping = 0.0
     """Velocity damping of the actuator [N m s / rad]."""
-    force_limit: PositiveFloat | None = None
+    force_limit: Gain | None = None
     """Actuator torque limit [N m]; default: the joint's ``actuatorfrcrange`` from the model, if any."""
-    armature: NonNegFloat | None = None
+    armature: Annotated[float, Field(ge=0, le=1.0, allow_inf_nan=False)] | None = None
     """Reflected rotor inertia added to every actuated joint [kg m^2]; none keeps the model's own.
     Light URDF links without it make stiff position control unstable at the usual 2 ms step."""
     joints: dict[str, JointGains] = {}
@@ -101,7 +115,7 @@ class Keypoint(StrictModel):
     human: Annotated[int, Field(ge=0, lt=NUM_HUMAN_KEYPOINTS)]
     frame: str
     type: Literal["site", "body"] = "site"
-    weight: NonNegFloat = 1.0
+    weight: Annotated[float, Field(ge=0, le=1e3, allow_inf_nan=False)] = 1.0
 
 
 class Region(StrictModel):
@@ -146,11 +160,11 @@ class ResidualLimits(StrictModel):
 class Retarget(StrictModel):
     """Defaults for the kinematic retargeter."""
 
-    scale: PositiveFloat = 1.0
+    scale: Annotated[float, Field(gt=0, le=MAX_SCALE, allow_inf_nan=False)] = 1.0
     """Human keypoint vectors are multiplied by this before becoming robot targets."""
-    lowpass_cutoff_hz: PositiveFloat | None = 8.0
+    lowpass_cutoff_hz: Annotated[float, Field(gt=0, le=1e3, allow_inf_nan=False)] | None = 8.0
     """First-order low-pass [Hz] on the keypoint and wrist targets before IK; none disables it."""
-    posture_cost: NonNegFloat = 1e-3
+    posture_cost: Annotated[float, Field(ge=0, le=1e3, allow_inf_nan=False)] = 1e-3
 
 
 class Collision(StrictModel):
@@ -180,6 +194,7 @@ class HandSpec(StrictModel):
     """The real hand's motors (`t2r_toolkit.hands.robot_section`); None: the hand is simulated only."""
 
     _file: Path = PrivateAttr(default=Path("<memory>"))
+    _allow_outside: bool = PrivateAttr(default=False)
 
     @field_validator("joints")
     @classmethod
@@ -197,8 +212,26 @@ class HandSpec(StrictModel):
         return self._file
 
     @property
+    def folder(self) -> Path:
+        """The hand's folder (the TOML file's): the model and every file it reads stay inside it."""
+        return self._file.parent.resolve()
+
+    @property
+    def allow_outside(self) -> bool:
+        """The user allowed the model and its files to lie outside `folder` (``--allow-outside``)."""
+        return self._allow_outside
+
+    @property
     def model_path(self) -> Path:
-        return (self._file.parent / self.model).resolve()
+        return (self.folder / self.model).resolve()
+
+    def contained(self, path: Path, field: str, what: str) -> Path:
+        """``path`` resolved; a `ConfigError` on ``field`` when it leaves `folder` and that was not allowed."""
+        path = Path(path).resolve()
+        if not self._allow_outside and not path.is_relative_to(self.folder):
+            raise ConfigError(self._file.name, field, f"{what} {str(path)!r} lies outside the hand's folder "
+                              f"({self.folder}); pass --allow-outside to read it")
+        return path
 
     @property
     def dof(self) -> int:
@@ -209,14 +242,18 @@ class HandSpec(StrictModel):
         return list(self.tactile_regions)
 
 
-def load_hand_spec(path: Path | str) -> HandSpec:
-    """Read and validate a hand TOML file; every problem is a `ConfigError` naming file and field."""
-    return parse_hand_spec(read_toml(path, "hand file"), path)
+def load_hand_spec(path: Path | str, *, allow_outside: bool = False) -> HandSpec:
+    """Read and validate a hand TOML file; every problem is a `ConfigError` naming file and field.
+
+    The model file must lie in the hand file's folder unless ``allow_outside``."""
+    return parse_hand_spec(read_toml(path, "hand file"), path, allow_outside=allow_outside)
 
 
-def parse_hand_spec(raw: dict, path: Path | str) -> HandSpec:
+def parse_hand_spec(raw: dict, path: Path | str, *, allow_outside: bool = False) -> HandSpec:
     spec = validate(HandSpec, raw, path)
     spec._file = Path(path).resolve()
+    spec._allow_outside = allow_outside
+    spec.contained(spec.model_path, "model", "model file")
     return spec
 
 

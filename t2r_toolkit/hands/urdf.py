@@ -1,17 +1,32 @@
-"""URDF preparation for MuJoCo: resolve meshes, name collisions, remember fixed-link frames.
+"""URDF files: read with yourdfpy, prepared for MuJoCo's importer.
 
-MuJoCo's URDF import drops visuals, fails on a missing collision mesh and leaves
-collisions unnamed. `prepare_urdf` rewrites the URDF text so that it imports cleanly and
-predictably: every link stays a body (``fusestatic="false"``) so the hand file can name
-any link, mesh paths are absolute, collisions are named ``{link}`` (or ``{link}_{k}``
-when a link has several), and missing meshes are reported or dropped.
+`read_urdf` parses a URDF with yourdfpy (no meshes loaded) and turns every problem of the
+file (not XML, not UTF-8, no ``<robot>``, a joint naming a missing link) into a one-line
+`ConfigError` naming the file. `prepare_urdf` rewrites the parsed robot so that MuJoCo
+imports it cleanly and predictably: every link stays a body (``fusestatic="false"``) so
+the hand file can name any link, visuals are dropped (MuJoCo discards them), collisions
+are named ``{link}`` (or ``{link}_{k}`` when a link has several), mesh paths are resolved
+to existing files (optionally inside one folder), and missing meshes are reported or
+dropped.
 """
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
+import copy
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import yourdfpy
+
+from t2r_toolkit.errors import ConfigError
+
+MOVABLE = ("revolute", "continuous", "prismatic")
+"""URDF joint types with one degree of freedom (MuJoCo hinges and slides)."""
+MUJOCO_COMPILER = ('<mujoco><compiler fusestatic="false" discardvisual="true" strippath="false" '
+                   'balanceinertia="true" boundmass="1e-4" boundinertia="1e-9"/></mujoco>')
+"""balanceinertia: many public URDFs carry inertias that violate the triangle inequality; boundmass/boundinertia:
+links without an inertial (kinematic-only URDFs) get a tiny one so that they can be simulated."""
 
 
 @dataclass
@@ -29,6 +44,71 @@ class PreparedUrdf:
     """joint name -> URDF type."""
 
 
+class _Writer(yourdfpy.URDF):
+    """yourdfpy's writer, with the ``<mimic>`` elements it reads but does not write (yourdfpy 0.0.60)."""
+
+    def _write_joint(self, xml_parent, joint):
+        super()._write_joint(xml_parent, joint)
+        if joint.mimic is not None and not len(xml_parent[-1].findall("mimic")):
+            self._write_mimic(xml_parent[-1], joint.mimic)
+
+
+class _Records(logging.Handler):
+    def __init__(self) -> None:
+        super().__init__(logging.DEBUG)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.messages.append(record.getMessage())
+
+
+def read_urdf(path: Path) -> yourdfpy.URDF:
+    """The URDF parsed by yourdfpy (no meshes loaded, no scene graph).
+
+    yourdfpy recovers from malformed XML by parsing what it can; a hand model must not be
+    half-read, so that case is an error too.
+    """
+    path = Path(path)
+    name = path.name
+    try:
+        path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise ConfigError(str(path), "", "no such URDF file") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(name, "", f"not a text (UTF-8) URDF file: byte {exc.start} is 0x{exc.object[exc.start]:02x}") \
+            from None
+    logger = logging.getLogger(yourdfpy.urdf.__name__)
+    records, level, propagate = _Records(), logger.level, logger.propagate
+    logger.addHandler(records)
+    logger.setLevel(logging.DEBUG)
+    logger.propagate = False  # its messages become our error, or are noise (meshes it cannot find)
+    try:
+        urdf = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False)
+    except Exception as exc:
+        detail = next((m for m in records.messages if "line" in m), "") or f"{type(exc).__name__}: {exc}"
+        raise ConfigError(name, "", f"not a valid URDF: {detail}") from None
+    finally:
+        logger.removeHandler(records)
+        logger.setLevel(level)
+        logger.propagate = propagate
+    if "Using different parsing approach." in records.messages:
+        raise ConfigError(name, "", f"not well-formed XML: {records.messages[0]}")
+    _check_tree(name, urdf.robot)
+    return urdf
+
+
+def _check_tree(name: str, robot: yourdfpy.Robot) -> None:
+    links = {link.name for link in robot.links}
+    if not links:
+        raise ConfigError(name, "", "the URDF has no <link>")
+    for joint in robot.joints:
+        for role, link in (("parent", joint.parent), ("child", joint.child)):
+            if link not in links:
+                raise ConfigError(name, f"joint {joint.name!r}", f"{role} link {link!r} is not a link of the URDF")
+        if joint.mimic is not None and joint.mimic.joint not in {j.name for j in robot.joints}:
+            raise ConfigError(name, f"joint {joint.name!r}", f"mimics {joint.mimic.joint!r}, which is not a joint")
+
+
 def resolve_mesh(filename: str, urdf_dir: Path) -> Path | None:
     """A mesh path as a URDF names it (relative, absolute, ``package://pkg/...``, ``file://``) -> an existing file."""
     name = filename.removeprefix("file://")
@@ -44,52 +124,68 @@ def resolve_mesh(filename: str, urdf_dir: Path) -> Path | None:
     return next((c.resolve() for c in candidates if c.is_file()), None)
 
 
-def prepare_urdf(path: Path, *, drop_missing_meshes: bool = False) -> PreparedUrdf:
-    root = ET.parse(path).getroot()
-    urdf_dir = path.parent
+def mimic_of(robot: yourdfpy.Robot) -> dict[str, tuple[str, float, float]]:
+    """joint -> (leader joint, multiplier, offset) of every URDF mimic joint."""
+    return {j.name: (j.mimic.joint, float(j.mimic.multiplier if j.mimic.multiplier is not None else 1.0),
+                     float(j.mimic.offset or 0.0)) for j in robot.joints if j.mimic is not None}
+
+
+def frame_links(robot: yourdfpy.Robot) -> list[str]:
+    """Leaf links hanging on a fixed joint (tip frames)."""
+    parents = {j.parent for j in robot.joints}
+    return [j.child for j in robot.joints if j.type == "fixed" and j.child not in parents]
+
+
+def prepare_urdf(path: Path, *, drop_missing_meshes: bool = False, inside: Path | None = None) -> PreparedUrdf:
+    """The URDF as MuJoCo should import it; ``inside``: mesh files must lie in this folder."""
+    urdf = read_urdf(path)
+    robot = copy.deepcopy(urdf.robot)
     out = PreparedUrdf(xml="")
-
-    for mj in root.findall("mujoco"):
-        root.remove(mj)
-    mujoco_el = ET.Element("mujoco")
-    # balanceinertia: many public URDFs carry inertias that violate the triangle inequality;
-    # boundmass/boundinertia: links without an inertial (kinematic-only URDFs) get a tiny one to be simulable
-    ET.SubElement(mujoco_el, "compiler", fusestatic="false", discardvisual="true", strippath="false",
-                  balanceinertia="true", boundmass="1e-4", boundinertia="1e-9")
-    root.insert(0, mujoco_el)
-
-    for link in root.findall("link"):
-        lname = link.get("name", "")
-        for visual in link.findall("visual"):
-            link.remove(visual)
-        collisions = link.findall("collision")
-        for k, col in enumerate(collisions):
-            if not col.get("name"):
-                col.set("name", lname if len(collisions) == 1 else f"{lname}_{k}")
-            mesh = col.find("geometry/mesh")
+    for link in robot.links:
+        link.visuals = []
+        kept = []
+        for k, col in enumerate(link.collisions):
+            if not col.name:
+                col.name = link.name if len(link.collisions) == 1 else f"{link.name}_{k}"
+            mesh = col.geometry.mesh if col.geometry is not None else None
             if mesh is None:
+                kept.append(col)
                 continue
-            found = resolve_mesh(mesh.get("filename", ""), urdf_dir)
+            found = resolve_mesh(mesh.filename, path.parent)
             if found is not None:
-                mesh.set("filename", str(found))
+                if inside is not None and not found.is_relative_to(inside):
+                    raise ConfigError(path.name, f"link {link.name!r}", f"mesh {mesh.filename!r} lies outside the "
+                                      f"hand's folder ({found}); pass --allow-outside to read it")
+                mesh.filename = str(found)
+                kept.append(col)
                 continue
-            out.missing_meshes.append((lname, mesh.get("filename", "")))
+            out.missing_meshes.append((link.name, mesh.filename))
             if drop_missing_meshes:
-                link.remove(col)
-                out.dropped.append(col.get("name"))
-
-    children_of: dict[str, list[str]] = {}
-    for joint in root.findall("joint"):
-        jname, jtype = joint.get("name", ""), joint.get("type", "")
-        out.joints[jname] = jtype
-        parent, child = joint.find("parent"), joint.find("child")
-        if parent is not None and child is not None:
-            children_of.setdefault(parent.get("link", ""), []).append(child.get("link", ""))
-        mimic = joint.find("mimic")
-        if mimic is not None:
-            out.mimic[jname] = (mimic.get("joint", ""), float(mimic.get("multiplier", 1)), float(mimic.get("offset", 0)))
-        if jtype == "fixed" and child is not None:
-            out.frame_links.append(child.get("link", ""))
-    out.frame_links = [link for link in out.frame_links if not children_of.get(link)]
-    out.xml = ET.tostring(root, encoding="unicode")
+                out.dropped.append(col.name)
+            else:
+                kept.append(col)
+        link.collisions = kept
+    out.joints = {j.name: j.type for j in robot.joints}
+    out.mimic = mimic_of(robot)
+    out.frame_links = frame_links(robot)
+    out.xml = write_urdf(robot, mujoco=True)
     return out
+
+
+def write_urdf(robot: yourdfpy.Robot, *, mujoco: bool = False) -> str:
+    """The robot as URDF text (yourdfpy's writer); ``mujoco``: with the toolkit's MuJoCo compiler options."""
+    logger = logging.getLogger(yourdfpy.urdf.__name__)
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)  # it reports mesh paths it cannot resolve; they are ours to check
+    try:
+        text = _Writer(robot=robot, build_scene_graph=False, load_meshes=False).write_xml_string().decode()
+    finally:
+        logger.setLevel(level)
+    if mujoco:
+        start = text.index("<robot")
+        end = text.index(">", start) + 1
+        if text[end - 2] == "/":  # <robot name="x"/>: nothing inside
+            text = text[:end - 2] + ">" + text[end:] + "</robot>"
+            end -= 1
+        text = text[:end] + MUJOCO_COMPILER + text[end:]
+    return text

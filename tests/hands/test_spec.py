@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import tomllib
 
 import numpy as np
@@ -15,9 +16,9 @@ from t2r_toolkit.hands.spec import Pose, load_hand_spec, rpy_to_wxyz, wxyz_to_ma
 
 
 def leap_variant(tmp_path, edit) -> str:
-    """A copy of the LEAP hand file with ``edit(raw_dict)`` applied; the model path stays absolute."""
+    """A copy of the LEAP hand folder with ``edit(raw_dict)`` applied to its hand file."""
     raw = tomllib.loads(LEAP_TOML.read_text())
-    raw["model"] = str(LEAP_TOML.parent / raw["model"])
+    shutil.copyfile(LEAP_TOML.parent / raw["model"], tmp_path / raw["model"])
     edit(raw)
     path = tmp_path / "leap_right.toml"
     path.write_text(tomli_w.dumps(raw))
@@ -102,7 +103,8 @@ def test_hands_check_cli_structural_error_exit_2(tmp_path):
 def test_hands_check_ok():
     result = run_t2r("hands", "check", "leap")
     assert result.code == 0, result.err
-    assert result.out.strip() == "leap_right: ok (16 DoF, 8 tactile regions, 18 bodies, 75 geoms)"
+    assert result.out.strip() == ("leap_right: ok (16 DoF, 8 tactile regions, 18 bodies, 75 geoms; "
+                                  "FK = Pinocchio's within 0.000 mm at 8 frames)")
 
 
 def test_pose_rotation_forms_agree():
