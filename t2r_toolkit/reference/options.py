@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+import math
+from dataclasses import dataclass, fields, replace
 from typing import Literal
 
 from t2r_toolkit.errors import T2RError
-from t2r_toolkit.hands.spec import HandSpec
+from t2r_toolkit.hands.spec import MAX_SCALE, HandSpec
 
 
 class OptionsError(T2RError):
@@ -103,6 +104,12 @@ class RetargetOptions:
     """One mink task for all keypoints (same QP as one FrameTask each, several times faster)."""
 
     def __post_init__(self) -> None:
+        for f in fields(self):  # inf/nan pass the comparisons below (and crash MuJoCo: inf scale -> SIGSEGV)
+            value = getattr(self, f.name)
+            if isinstance(value, float) and not math.isfinite(value) and not (f.name == "wrist_cost" and value == math.inf):
+                raise OptionsError(f"retarget option {f.name} must be a finite number, got {value!r}")
+        if self.scale is not None and self.scale > MAX_SCALE:
+            raise OptionsError(f"retarget option scale must be at most {MAX_SCALE:g}, got {self.scale!r}")
         positive = ("pinch_close_m", "pinch_open_m", "contact_close_m", "contact_open_m", "collision_detection_m",
                     "collision_gain", "jump_m", "wrist_jump_m", "step_tolerance", "limit_gain", "max_step",
                     "tolerance_m", "converged")
