@@ -181,7 +181,7 @@ def _check_stages(hand: HandModel, result: CheckResult) -> None:
                                                "collision geometry: it can neither touch the object nor be kept "
                                                "from the other fingers"))
         joints = [j for x in chain for j in range(model.njnt) if model.jnt_bodyid[j] == x
-                  and model.jnt_type[j] in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)]
+                  and int(model.jnt_type[j]) in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))]
         if joints:
             last = joints[0]  # the chain runs tip first: the joint nearest the tip
             anchor, axis = data.xanchor[last], data.xaxis[last]

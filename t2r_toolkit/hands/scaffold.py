@@ -1,32 +1,44 @@
-"""``t2r hands new``: scaffold a hand plugin package from an existing URDF.
+"""``t2r hands new``: a hand plugin package from a bare URDF, usable by every stage without edits.
 
-What it does with a real-world URDF: the actuated joints are the movable joints that are
-not mimic joints (MuJoCo turns mimic joints into joint equality constraints on import);
-fingertip frames are the leaf links whose own branch carries a movable joint; existing
-meshes are copied into the package, missing collision meshes are dropped with a warning
-(primitive collisions are kept); the hand file is written with the tactile regions left
-for the user to fill.
+The URDF is read with yourdfpy; what the hand file needs is derived from the model
+(`t2r_toolkit.hands.derive`): fingers, thumb, fingertips, palm frame, mount and scale. The package
+gets a copy of the URDF in which
+
+- meshes that exist are copied into ``meshes/`` (paths relative, materials kept);
+- every link of a finger or the palm that has no usable collision (none, a missing mesh, a format
+  MuJoCo cannot read) gets a box fitted to its visual mesh, or laid along its bone;
+- a fingertip that is not a link of its own gets a fixed tip link at the far end of the distal
+  link's geometry (MuJoCo turns it into a site);
+- four thin palm pads are added on the palmar face (tactile regions P1-P4);
+- every collision is named, so that the hand file can name it.
+
+The hand file lists the actuated joints (mimic joints are coupled by the model), the mount and
+scale, one keypoint per fingertip (and the distal joints, lightly weighted), one tactile region per
+fingertip and palm pad. `ScaffoldResult.notes` says what was guessed and how sure it is.
 """
 
 from __future__ import annotations
 
+import copy
 import re
+import shlex
 import shutil
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from t2r_toolkit.errors import T2RError
-from t2r_toolkit.hands.urdf import resolve_mesh
+import mujoco
+import numpy as np
+import yourdfpy
 
-MOVABLE = {"revolute", "continuous", "prismatic"}
-FINGERS = (  # (finger, human MANO tip index, name pattern)
-    ("thumb", 4, r"thumb|(^|_)th"),
-    ("index", 8, r"index|(^|_)(ff|if)"),
-    ("middle", 12, r"middle|(^|_)mf"),
-    ("ring", 16, r"ring|(^|_)rf"),
-    ("little", 20, r"pinky|little|(^|_)lf"),
-)
+from t2r_toolkit.errors import T2RError
+from t2r_toolkit.hands.derive import HUMAN_REGION, HUMAN_TIP, Derived, Tree, derive
+from t2r_toolkit.hands.shapes import PAD_THICKNESS_M, Box, bone_box, fit_box, geom_points, mesh_points
+from t2r_toolkit.hands.urdf import MOVABLE, prepare_urdf, read_urdf, resolve_mesh, write_urdf
+
+MUJOCO_MESHES = (".stl", ".obj", ".msh")
+HUMAN_DIP = {"thumb": 3, "index": 7, "middle": 11, "ring": 15, "little": 19}
+PALM_PADS = (("palm_1", "P1", "finger side, thumb side"), ("palm_2", "P2", "finger side, little-finger side"),
+             ("palm_3", "P3", "wrist side, thumb side"), ("palm_4", "P4", "wrist side, little-finger side"))
 
 
 @dataclass
@@ -36,58 +48,26 @@ class ScaffoldResult:
     joints: list[str]
     mimic: list[str]
     tips: dict[str, str]
-    """tip link -> finger name (or ``"?"`` when the name did not tell)."""
+    """fingertip frame -> finger name."""
+    regions: dict[str, list[str]] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    """What was guessed, from what, and how sure."""
     warnings: list[str] = field(default_factory=list)
 
-
-@dataclass
-class UrdfTree:
-    root: str
-    parent: dict[str, tuple[str, str, str]]  # child link -> (parent link, joint name, joint type)
-    children: dict[str, list[str]]
-    mimic: set[str]
-
-    @classmethod
-    def read(cls, urdf: ET.Element) -> UrdfTree:
-        parent, children, mimic = {}, {}, set()
-        for joint in urdf.findall("joint"):
-            p, c = joint.find("parent").get("link"), joint.find("child").get("link")
-            parent[c] = (p, joint.get("name"), joint.get("type"))
-            children.setdefault(p, []).append(c)
-            if joint.find("mimic") is not None:
-                mimic.add(joint.get("name"))
-        links = [link.get("name") for link in urdf.findall("link")]
-        roots = [link for link in links if link not in parent]
-        if len(roots) != 1:
-            raise T2RError(f"URDF must have exactly one root link, found {len(roots)}: {', '.join(roots)}")
-        return cls(roots[0], parent, children, mimic)
-
-    def leaves(self) -> list[str]:
-        order, stack = [], [self.root]
-        while stack:  # depth first, in file order
-            link = stack.pop()
-            order.append(link)
-            stack.extend(reversed(self.children.get(link, [])))
-        return [link for link in order if not self.children.get(link)]
-
-    def own_branch_moves(self, leaf: str) -> bool:
-        """Whether the branch from the leaf's last fork down to the leaf has a movable joint."""
-        link = leaf
-        while link in self.parent:
-            up, _, jtype = self.parent[link]
-            if jtype in MOVABLE:
-                return True
-            if len(self.children.get(up, [])) > 1:
-                return False
-            link = up
-        return False
+    @property
+    def install_command(self) -> str:
+        path = str(self.package_dir)
+        return "pip install " + shlex.quote(path if Path(path).is_absolute() else f"./{path}")
 
 
-def _finger_of(link: str) -> tuple[str, int] | None:
-    for finger, tip, pattern in FINGERS:
-        if re.search(pattern, link, re.IGNORECASE):
-            return finger, tip
-    return None
+def _human_rest_keypoints(side: str) -> np.ndarray:
+    """The simulated human hand's rest keypoints in its operator frame, (21, 3) [m]."""
+    from t2r_toolkit.human.hand import build_human_hand
+
+    model, human = build_human_hand(side=side)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return human.keypoints_operator(data)
 
 
 def scaffold_hand(name: str, urdf_path: Path, out: Path, *, side: str | None = None, force: bool = False) -> ScaffoldResult:
@@ -98,12 +78,10 @@ def scaffold_hand(name: str, urdf_path: Path, out: Path, *, side: str | None = N
     side = side or ("left" if "left" in name or "left" in urdf_path.stem.lower() else "right")
     if side not in ("left", "right"):
         raise T2RError(f"--side must be 'left' or 'right', got {side!r}")
-
-    urdf = ET.parse(urdf_path).getroot()
-    tree = UrdfTree.read(urdf)
-    joints_in_order = [j for j in urdf.findall("joint")]
-    actuated = [j.get("name") for j in joints_in_order if j.get("type") in MOVABLE and j.get("name") not in tree.mimic]
-    mimic = [j.get("name") for j in joints_in_order if j.get("name") in tree.mimic]
+    urdf = read_urdf(urdf_path)
+    robot = copy.deepcopy(urdf.robot)
+    actuated = [j.name for j in robot.joints if j.type in MOVABLE and j.mimic is None]
+    mimic = [j.name for j in robot.joints if j.mimic is not None]
     if not actuated:
         raise T2RError(f"{urdf_path.name}: no movable joints (revolute, continuous, prismatic) found")
 
@@ -111,67 +89,285 @@ def scaffold_hand(name: str, urdf_path: Path, out: Path, *, side: str | None = N
     pkg_dir = out / package
     pkg_dir.mkdir(parents=True, exist_ok=True)
     warnings: list[str] = []
+    visual_points, usable = _copy_meshes(robot, urdf_path.parent, pkg_dir, warnings)
+    for link in robot.links:  # fit boxes to the visual meshes of links whose collisions are unusable
+        if not usable[link.name] and link.name in visual_points:
+            link.collisions = [_collision(f"{link.name}", fit_box(visual_points[link.name], "visual mesh"))]
+            usable[link.name] = True
+    _name_collisions(robot)
 
-    # copy the meshes that exist, rewrite their paths; count the missing collision meshes
-    missing: list[str] = []
-    copied: dict[Path, str] = {}
-    for tag in ("collision", "visual"):
-        for element in urdf.iter(tag):
-            for mesh in element.iter("mesh"):
-                source = resolve_mesh(mesh.get("filename", ""), urdf_path.parent)
-                if source is None:
-                    if tag == "collision":
-                        missing.append(mesh.get("filename", ""))
-                    continue
-                if source not in copied:
-                    target = f"meshes/{len(copied):03d}_{source.name}"
-                    (pkg_dir / "meshes").mkdir(exist_ok=True)
-                    shutil.copyfile(source, pkg_dir / target)
-                    copied[source] = target
-                mesh.set("filename", copied[source])
-    if missing:
-        warnings.append(f"{len(missing)} collision mesh(es) are missing and will be dropped "
-                        f"(collision.drop_missing_meshes = true); primitive collisions are kept")
+    model, data = _compile(robot, pkg_dir)
+    points = _world_points(robot, model, data, visual_points)
+    derived = derive(robot, model, points, side=side, human_keypoints=_human_rest_keypoints(side))
+    notes = list(derived.notes)
+    tree = Tree.of(robot)
+    _bone_collisions(robot, tree, model, data, derived, usable, notes)
+    pads = _palm_pads(robot, model, data, derived, points, notes)
+    tips = _tip_links(robot, model, data, derived, notes)
+    _name_collisions(robot)
+
     urdf_name = f"{name}.urdf"
-    ET.ElementTree(urdf).write(pkg_dir / urdf_name, encoding="unicode", xml_declaration=True)
-
-    tips: dict[str, str] = {}
-    for leaf in tree.leaves():
-        if tree.own_branch_moves(leaf):
-            found = _finger_of(leaf)
-            tips[leaf] = found[0] if found else "?"
-    if "?" in tips.values():
-        warnings.append("could not tell the finger of every fingertip from its link name; "
-                        "check the keypoints section of the hand file")
-
+    (pkg_dir / urdf_name).write_text(write_urdf(robot))
+    regions = _regions(robot, tree, derived, pads)
     hand_file = pkg_dir / f"{name}.toml"
-    hand_file.write_text(_hand_toml(name, side, urdf_name, tree.root, actuated, tips, bool(missing)))
+    hand_file.write_text(_hand_toml(name, side, urdf_name, actuated, derived, tips, regions, notes, model))
     (pkg_dir / "__init__.py").write_text(_init_py(name))
     (out / "pyproject.toml").write_text(_pyproject(name, package))
-    return ScaffoldResult(out, hand_file, actuated, mimic, tips, warnings)
+    return ScaffoldResult(out, hand_file, actuated, mimic, {frame: finger for frame, (finger, _) in tips.items()},
+                          {r: g for r, (g, _, _) in regions.items()}, notes, warnings)
 
 
-def _keypoint_lines(tips: dict[str, str]) -> list[str]:
-    lines, unknown = [], iter((8, 12, 16, 20, 4))
-    used: set[int] = set()
-    for link, finger in tips.items():
-        human = dict((f, t) for f, t, _ in FINGERS).get(finger)
-        if human is None or human in used:
-            human = next((t for t in unknown if t not in used), None)
-            if human is None:
+def _copy_meshes(robot, urdf_dir: Path, pkg_dir: Path, warnings: list[str]):
+    """Copy the meshes that exist; rewrite their paths; drop unusable collisions. Returns (visual points per link
+    in the link frame, whether each link keeps a usable collision)."""
+    copied: dict[Path, str] = {}
+    missing: list[str] = []
+
+    def copy_mesh(source: Path) -> str:
+        if source not in copied:
+            target = f"meshes/{len(copied):03d}_{source.name}"
+            (pkg_dir / "meshes").mkdir(exist_ok=True)
+            shutil.copyfile(source, pkg_dir / target)
+            mtl = source.with_suffix(".mtl")
+            if mtl.is_file():
+                shutil.copyfile(mtl, pkg_dir / "meshes" / mtl.name)
+            copied[source] = target
+        return copied[source]
+
+    visual_points: dict[str, np.ndarray] = {}
+    usable: dict[str, bool] = {}
+    for link in robot.links:
+        pts = []
+        for visual in link.visuals:
+            mesh = visual.geometry.mesh if visual.geometry is not None else None
+            if mesh is None:
                 continue
-            lines.append(f"# TODO: the finger of {link!r} was guessed from its order in the URDF")
-        used.add(human)
-        lines += ["[[keypoints]]", f"human = {human}", f'frame = "{link}"', 'type = "site"', "weight = 1.0", ""]
-    return lines
+            source = resolve_mesh(mesh.filename, urdf_dir)
+            if source is None:
+                missing.append(mesh.filename)
+                continue
+            mesh.filename = copy_mesh(source)
+            p = mesh_points(source, visual.origin, mesh.scale)
+            if p is not None:
+                pts.append(p)
+        if pts:
+            visual_points[link.name] = np.concatenate(pts)
+        kept = []
+        for col in link.collisions:
+            mesh = col.geometry.mesh if col.geometry is not None else None
+            if mesh is None:
+                kept.append(col)
+                continue
+            source = resolve_mesh(mesh.filename, urdf_dir)
+            if source is None:
+                missing.append(mesh.filename)
+                continue
+            if source.suffix.lower() not in MUJOCO_MESHES:
+                p = mesh_points(source, col.origin, mesh.scale)
+                if p is not None:  # a format MuJoCo cannot read: its box
+                    kept.append(_collision(col.name or link.name, fit_box(p, "collision mesh")))
+                continue
+            mesh.filename = copy_mesh(source)
+            kept.append(col)
+        link.collisions = kept
+        usable[link.name] = bool(kept)
+    if missing:
+        warnings.append(f"{len(set(missing))} mesh file(s) named by the URDF are not on disk; the links they shaped got "
+                        "boxes (fitted to the visual mesh, or along the bone)")
+    return visual_points, usable
 
 
-def _hand_toml(name: str, side: str, urdf: str, root: str, joints: list[str], tips: dict[str, str],
-               drop_meshes: bool) -> str:
+def _collision(name: str, box: Box) -> yourdfpy.Collision:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = box.R, box.centre
+    return yourdfpy.Collision(name=name, origin=T, geometry=yourdfpy.Geometry(box=yourdfpy.Box(size=box.extents)))
+
+
+def _name_collisions(robot) -> None:
+    """Name every unnamed collision ``{link}`` or ``{link}_{k}``; names stay unique."""
+    used = {c.name for link in robot.links for c in link.collisions if c.name}
+    for link in robot.links:
+        for k, col in enumerate(link.collisions):
+            if col.name:
+                continue
+            name = link.name if len(link.collisions) == 1 else f"{link.name}_{k}"
+            while name in used:
+                name += "_"
+            col.name = name
+            used.add(name)
+
+
+def _compile(robot, pkg_dir: Path) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    path = pkg_dir / ".scaffold.urdf"
+    path.write_text(write_urdf(robot))
+    try:
+        model = mujoco.MjSpec.from_string(prepare_urdf(path, drop_missing_meshes=True).xml).compile()
+    finally:
+        path.unlink()
+    data = mujoco.MjData(model)
+    for j in range(model.njnt):
+        if model.jnt_limited[j] and int(model.jnt_type[j]) in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
+            data.qpos[model.jnt_qposadr[j]] = np.clip(0.0, *model.jnt_range[j])
+    mujoco.mj_kinematics(model, data)
+    return model, data
+
+
+def _pose(model, data, link: str) -> np.ndarray:
+    T = np.eye(4)
+    b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, link)
+    if b >= 0:
+        T[:3, :3], T[:3, 3] = data.xmat[b].reshape(3, 3), data.xpos[b]
+    return T
+
+
+def _world_points(robot, model, data, visual_points) -> dict[str, np.ndarray]:
+    out: dict[str, list[np.ndarray]] = {}
+    for link, pts in visual_points.items():
+        T = _pose(model, data, link)
+        out.setdefault(link, []).append(pts @ T[:3, :3].T + T[:3, 3])
+    for g in range(model.ngeom):
+        body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, model.geom_bodyid[g])
+        if body:
+            out.setdefault(body, []).append(geom_points(model, data, g))
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def _to_link(model, data, link: str, p_world: np.ndarray) -> np.ndarray:
+    T = _pose(model, data, link)
+    return T[:3, :3].T @ (p_world - T[:3, 3])
+
+
+def _bone_collisions(robot, tree, model, data, derived: Derived, usable, notes) -> None:
+    """A box along the bone of every finger link (and the palm) that still has no collision."""
+    links = {link.name: link for link in robot.links}
+    added = []
+    x_world = derived.R_world_palm[:, 0]
+    for finger in derived.fingers:
+        chain = finger.links
+        for k, name in enumerate(chain):
+            if usable.get(name) or any(usable.get(x) for x in tree.fixed_group(name) if x != name and x in chain):
+                continue
+            start = _pose(model, data, name)[:3, 3]
+            end = _pose(model, data, chain[k + 1])[:3, 3] if k + 1 < len(chain) else finger.tip_point
+            if np.linalg.norm(end - start) < 0.005:
+                continue
+            R = _pose(model, data, name)[:3, :3]
+            box = bone_box(R.T @ (start - start), R.T @ (end - start), R.T @ x_world, "bone")
+            links[name].collisions = [_collision(name, box)]
+            usable[name] = True
+            added.append(name)
+    if not any(usable.get(x) for x in derived.palm_links):
+        bases = np.array([f.base_point for f in derived.fingers if f.name != "thumb"] or
+                         [f.base_point for f in derived.fingers])
+        R = _pose(model, data, derived.base)[:3, :3]
+        o = _pose(model, data, derived.base)[:3, 3]
+        centre_knuckles = bases.mean(axis=0)
+        start, end = derived.wrist_world, centre_knuckles
+        width = max(float(np.ptp(bases @ derived.R_world_palm[:, 1])) + 0.02, 0.04)
+        box = bone_box(R.T @ (start - o), R.T @ (end - o), R.T @ x_world, "bone", width=width)
+        box = Box(box.centre, box.R, np.array([0.025, width, box.extents[2]]), "palm span")
+        links[derived.base].collisions = [_collision(derived.base, box)]
+        added.append(derived.base)
+    if added:
+        notes.append(f"collision boxes along the bones (no usable geometry): {', '.join(added)} (unsure: "
+                     "sized from the bone lengths)")
+
+
+def _palm_pads(robot, model, data, derived: Derived, points, notes) -> list[str]:
+    """Four thin boxes on the palmar face between the wrist and the knuckles, 2 x 2 (P1-P4)."""
+    R = derived.R_world_palm
+    x, y, z = R.T
+    non_thumb = [f for f in derived.fingers if f.name != "thumb"] or derived.fingers
+    bases = np.array([f.base_point for f in non_thumb])
+    palm_pts = np.concatenate([points[p] for p in derived.palm_links if p in points] or [bases])
+    y_thumb = y if (next((f for f in derived.fingers if f.name == "thumb"), non_thumb[0]).base_point
+                    - bases.mean(axis=0)) @ y >= 0 else -y
+    knuckle_z = float((bases @ z).min()) - 0.005
+    lo_z = max(float((palm_pts @ z).min()), float(derived.wrist_world @ z))
+    if knuckle_z - lo_z < 0.02:
+        lo_z = knuckle_z - 0.04
+    ys = bases @ y_thumb
+    lo_y, hi_y = float(ys.min()) - 0.006, float(ys.max()) + 0.006
+    if hi_y - lo_y < 0.03:
+        mid = 0.5 * (hi_y + lo_y)
+        lo_y, hi_y = mid - 0.02, mid + 0.02
+    inside = palm_pts[((palm_pts @ z) >= lo_z) & ((palm_pts @ z) <= knuckle_z)]
+    surface = float(np.percentile((inside if len(inside) else palm_pts) @ x, 95))
+    base_T = _pose(model, data, derived.base)
+    link = next(link for link in robot.links if link.name == derived.base)
+    names = []
+    gap = 0.002
+    for (region, _, _), (zi, yi) in zip(PALM_PADS, ((1, 1), (1, 0), (0, 1), (0, 0))):
+        z0, z1 = (lo_z, 0.5 * (lo_z + knuckle_z)) if zi == 0 else (0.5 * (lo_z + knuckle_z), knuckle_z)
+        y0, y1 = (0.5 * (lo_y + hi_y), hi_y) if yi == 1 else (lo_y, 0.5 * (lo_y + hi_y))
+        centre = x * (surface + 0.5 * PAD_THICKNESS_M - 0.001) + y_thumb * 0.5 * (y0 + y1) + z * 0.5 * (z0 + z1)
+        extents = np.array([PAD_THICKNESS_M, y1 - y0 - gap, z1 - z0 - gap])
+        axes = np.column_stack([x, y_thumb, np.cross(x, y_thumb)])
+        R_local = base_T[:3, :3].T @ axes
+        box = Box(base_T[:3, :3].T @ (centre - base_T[:3, 3]), R_local, extents, "palm pad")
+        name = f"t2r_{region}_pad"
+        col = _collision(name, box)
+        col.name = name
+        link.collisions.append(col)
+        names.append(name)
+    notes.append(f"palm pads: 4 boxes of {1e3 * (hi_y - lo_y) / 2:.0f} x {1e3 * (knuckle_z - lo_z) / 2:.0f} mm on "
+                 f"{derived.base!r}'s palmar face (from its geometry: {'sure' if len(inside) else 'unsure'})")
+    return names
+
+
+def _tip_links(robot, model, data, derived: Derived, notes) -> dict[str, tuple[str, str]]:
+    """frame -> (finger, source): an existing leaf link at the tip, else a new tip link on the distal link."""
+    out = {}
+    names = {link.name for link in robot.links}
+    for f in derived.fingers:
+        if f.tip_link is not None:
+            frame = f.tip_link
+        else:
+            frame = f"{f.distal}_t2r_tip"
+            while frame in names:
+                frame += "_"
+            names.add(frame)
+            T = np.eye(4)
+            T[:3, 3] = _to_link(model, data, f.distal, f.tip_point)
+            robot.links.append(yourdfpy.Link(name=frame))
+            robot.joints.append(yourdfpy.Joint(name=f"{frame}_joint", type="fixed", parent=f.distal, child=frame,
+                                               origin=T))
+        out[frame] = (f.name, f.tip_source)
+        others = [c for c in f.tip_candidates if c != frame]
+        note = f"{f.name} tip: {frame!r} at {f.tip_source}"
+        if others:
+            note += f" (other leaf links on the distal link, not used: {', '.join(others)})"
+        notes.append(note)
+    return out
+
+
+def _regions(robot, tree: Tree, derived: Derived, pads: list[str]) -> dict[str, tuple[list[str], str, str]]:
+    """region -> (geoms, human region, description)."""
+    links = {link.name: link for link in robot.links}
+    out = {}
+    for f in derived.fingers:
+        if f.name not in HUMAN_REGION:
+            continue
+        geoms = [c.name for x in tree.fixed_group(f.distal) for c in links[x].collisions]
+        if geoms:
+            out[f"{f.name}_tip"] = (geoms, HUMAN_REGION[f.name], f"the {f.name}'s distal link {f.distal!r}")
+    for (region, human, description), pad in zip(PALM_PADS, pads):
+        out[region] = ([pad], human, description)
+    return out
+
+
+def _hand_toml(name, side, urdf, joints, derived: Derived, tips, regions, notes, model) -> str:
+    T = derived.T_wrist_base
+    pos = [round(float(v), 6) for v in T[:3, 3]]
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, T[:3, :3].reshape(-1))
+    quat = [round(float(v), 6) for v in quat / np.linalg.norm(quat)]
     joint_list = ",\n".join(f'    "{j}"' for j in joints)
     lines = [
         f"# Hand file for {name}, scaffolded by `t2r hands new` from {urdf}.",
         "# Every field is described in the toolkit docs (hand-file.md). Check it with: t2r hands check " + name,
+        "# What was derived from the model, and how sure:",
+        *(f"#   {n}" for n in notes),
         "",
         f'name = "{name}"',
         f'side = "{side}"',
@@ -181,31 +377,34 @@ def _hand_toml(name: str, side: str, urdf: str, root: str, joints: list[str], ti
         f"joints = [\n{joint_list},\n]",
         "",
         "[base]",
-        f'body = "{root}"',
+        f'body = "{derived.base}"',
         "# T_wrist_base: the pose of the base body in the human wrist (operator) frame: origin at the wrist,",
-        "# z towards the middle-finger base, x out of the palm, y towards the thumb (right hand). Measure it.",
-        "mount = { pos = [0.0, 0.0, 0.0], rpy = [0.0, 0.0, 0.0] }",
+        "# z towards the middle-finger base, x out of the palm, y towards the thumb (right hand). Derived: the",
+        "# robot's knuckles on the scaled human knuckles, palm frames aligned.",
+        f"mount = {{ pos = {pos}, quat = {quat} }}",
         "",
         "[actuators]",
         "kp = 2.0          # position gain [N m / rad]",
         "kv = 0.1          # damping [N m s / rad]",
         "armature = 0.001  # reflected rotor inertia [kg m^2]; keeps light links stable under stiff gains",
         "",
-        "# Human MANO keypoint index -> robot frame. Fingertip frames of the URDF become sites of the same name.",
-        *_keypoint_lines(tips),
-        "# Tactile regions: one table per robot region, naming the geoms that form it and the human region",
-        "# (T1-T5 fingertips thumb..little, P1-P4 palm quadrants) it pairs with, for example:",
-        "#",
-        "# [tactile_regions.index_tip]",
-        '# geoms = ["<a geom on the index distal link>"]   # `t2r hands show ' + name + '` lists the geoms',
-        '# human = "T2"',
-        '# sensor = "twintac:1"                             # optional: the real sensor channel',
-        "[tactile_regions]",
+        "[retarget]",
+        f"scale = {derived.scale:.4f}   # robot / human finger length",
         "",
-        "[collision]",
-        f"drop_missing_meshes = {'true' if drop_meshes else 'false'}",
-        "",
+        "# Human MANO keypoint index -> robot frame. Tip frames that are leaf links of the URDF become sites.",
     ]
+    for frame, (finger, _) in tips.items():
+        if finger in HUMAN_TIP:
+            lines += ["[[keypoints]]", f"human = {HUMAN_TIP[finger]}   # {finger} tip", f'frame = "{frame}"', ""]
+    for f in derived.fingers:
+        moving = [x for x in f.links if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, x) >= 0]
+        if f.name in HUMAN_DIP and len(moving) >= 3:
+            lines += ["[[keypoints]]", f"human = {HUMAN_DIP[f.name]}   # {f.name} distal joint", f'frame = "{f.distal}"',
+                      'type = "body"', "weight = 0.2", ""]
+    lines.append("# Tactile regions: the geoms whose contact force each sums, and the human region it pairs with.")
+    for region, (geoms, human, description) in regions.items():
+        lines += [f"[tactile_regions.{region}]", "geoms = [" + ", ".join(f'"{g}"' for g in geoms) + "]",
+                  f'human = "{human}"', f'description = "{description}"', ""]
     return "\n".join(lines)
 
 

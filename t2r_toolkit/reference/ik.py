@@ -37,6 +37,7 @@ from t2r_toolkit.geometry import (
     pose_to_matrix,
     root_pose_from_base_joints,
 )
+from t2r_toolkit.hands.mimic import Couplings
 from t2r_toolkit.hands.model import BASE_JOINTS, HandModel, hand_mjspec
 from t2r_toolkit.hands.spec import HandSpec
 from t2r_toolkit.reference.collision import collision_groups, refresh_body_collision
@@ -174,8 +175,12 @@ class KinematicReference(LevenbergMarquardt):
             self.base_task = mink.FrameTask(spec.base.body, "body", position_cost=wrist / self.hand_length,
                                             orientation_cost=wrist)
             self.tasks.append(self.base_task)
-        if model.neq:
-            self.tasks.append(mink.EqualityConstraintTask(model, cost=1e3))  # mimic joints
+        self.couplings = Couplings.of(model)
+        """Mimic joints as a reduction: the QP moves the independent joints only, the mimic ones follow exactly."""
+        if model.neq and self.couplings is None:
+            self.tasks.append(mink.EqualityConstraintTask(model, cost=1e3))  # couplings the reduction cannot take
+        self._couple(self.q_rest)
+        self.posture.set_target(self.q_rest)
         self.groups = collision_groups(model, base, skip_bodies=self._object_bodies())
         self.collision = self._collision_limit()
         self._finger_parts = self._fingers()
@@ -306,6 +311,7 @@ class KinematicReference(LevenbergMarquardt):
         qpos = self.q_rest.copy()
         if q is not None:
             qpos[self.hand.qpos_adr] = np.clip(q, self.hand.lower, self.hand.upper)
+        self._couple(qpos)
         self.configuration.update(qpos)
         self._cold = True
         self._pressed = False

@@ -176,8 +176,22 @@ class LevenbergMarquardt:
             return np.zeros((0, self.model.nv)), np.zeros(0), np.zeros(0)
         return con.G, con.h, self.collision.last_dist
 
+    def _couple(self, qpos: np.ndarray) -> None:
+        """Put the mimic joints of ``qpos`` (in place) on their couplings."""
+        if self.couplings is not None:
+            self.couplings.project(qpos)
+
     def _qp_step(self, H: np.ndarray, c: np.ndarray, G: np.ndarray | None, h: np.ndarray | None) -> np.ndarray:
         lo, hi = self.bounds()
+        if self.couplings is not None:  # solve for the independent joints: dq = E x
+            E = self.couplings.E
+            lo, hi = self.couplings.reduce_bounds(lo, hi)
+            x = self._solve(E.T @ H @ E, E.T @ c, None if G is None else G @ E, h, lo, hi, E.shape[1])
+            return E @ x
+        return self._solve(H, c, G, h, lo, hi, self.model.nv)
+
+    def _solve(self, H: np.ndarray, c: np.ndarray, G: np.ndarray | None, h: np.ndarray | None, lo: np.ndarray,
+               hi: np.ndarray, n: int) -> np.ndarray:
         if G is not None and len(h):
             lower = np.concatenate([lo, UNBOUNDED_BELOW[:len(h)] if len(h) <= len(UNBOUNDED_BELOW)
                                     else np.full(len(h), -1e30)])
@@ -188,8 +202,8 @@ class LevenbergMarquardt:
             x, _, exitflag, _ = daqp.solve(H, c, G, np.concatenate([hi, np.maximum(h, 0.0)]), lower)
             if exitflag >= 1:
                 return np.asarray(x)
-        x, _, exitflag, _ = daqp.solve(H, c, self._no_rows, hi, lo)
-        return np.asarray(x) if exitflag >= 1 else np.zeros(self.model.nv)
+        x, _, exitflag, _ = daqp.solve(H, c, np.zeros((0, n)), hi, lo)
+        return np.asarray(x) if exitflag >= 1 else np.zeros(n)
 
     def _cold_solve(self, targets: np.ndarray) -> int:
         """Solve from several seeds (the current pose, mid-range, random) and keep each finger's joints from the seed
@@ -205,6 +219,7 @@ class LevenbergMarquardt:
                 for _ in range(20):
                     seed = rng.uniform(hand.lower, hand.upper)
                     data.qpos[hand.qpos_adr] = seed
+                    self._couple(data.qpos)
                     self.configuration.update()
                     if self._penetration() == 0.0:
                         break
@@ -217,6 +232,7 @@ class LevenbergMarquardt:
         for seed in itertools.islice(seeds(), opt.cold_seeds):
             data.qpos[:] = start
             data.qpos[hand.qpos_adr] = seed
+            self._couple(data.qpos)
             self.configuration.update()
             total += self._iterate(opt.first_iterations)
             err = np.linalg.norm(self.keypoint_positions() - targets, axis=1)
@@ -229,6 +245,7 @@ class LevenbergMarquardt:
             if np.all(best_err < opt.cold_tolerance_m * self._finger_weight):
                 break
         mixed[self.base_qpos_adr] = data.qpos[self.base_qpos_adr]
+        self._couple(mixed)  # a finger's mimic joints follow the leaders it kept
         data.qpos[:] = mixed
         self.configuration.update()
         if self._penetration() > COLD_PENETRATION_M:
