@@ -117,7 +117,8 @@ def new(
     side: str = typer.Option("", "--side", help="right or left (default: guessed from the name)."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing folder."),
 ) -> None:
-    """Scaffold a hand plugin package from a URDF; then `pip install OUT` and `t2r hands check NAME`."""
+    """Scaffold a hand plugin package from a URDF: fingers, thumb, fingertips, mount, scale, collision boxes and
+    tactile regions derived from the model; then `pip install ./OUT` and `t2r hands check NAME`."""
     from t2r_toolkit.hands.scaffold import scaffold_hand
 
     if not urdf.is_file():
@@ -125,7 +126,10 @@ def new(
     result = scaffold_hand(name, urdf, out, side=side or None, force=force)
     for warning in result.warnings:
         typer.echo(f"warning: {warning}", err=True)
-    typer.echo(f"wrote {result.package_dir} ({len(result.joints)} actuated joints, "
-               f"{len(result.mimic)} mimic joints, {len(result.tips)} fingertip frames)")
-    typer.echo(f"next: fill the tactile regions in {result.hand_file}, then:\n"
-               f"  pip install {out}\n  t2r hands check {name}")
+    typer.echo(f"wrote {result.package_dir} ({len(result.joints)} actuated joints, {len(result.mimic)} mimic joints, "
+               f"{len(result.tips)} fingertips, {len(result.regions)} tactile regions)")
+    typer.echo("derived from the model (see the hand file's header):")
+    for note in result.notes:
+        typer.echo(f"  {note}")
+    typer.echo(f"next: look at it with `t2r hands show {result.hand_file} --view`, then:\n"
+               f"  {result.install_command}\n  t2r hands check {name}")

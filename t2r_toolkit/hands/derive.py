@@ -158,7 +158,8 @@ def derive(robot, model: mujoco.MjModel, points: dict[str, np.ndarray], *, side:
         raise T2RError("found no finger: no chain of movable joints below the palm")
     R, ordered = _name_fingers(fingers, side, notes)
     _check_flexion(model, ordered, R, side, notes)
-    wrist, scale = _mount(ordered, R, human_keypoints, notes)
+    palm_points = [points[x] for x in group if len(points.get(x, ()))]
+    wrist, scale = _mount(ordered, R, human_keypoints, np.concatenate(palm_points) if palm_points else None, notes)
     T_world_base = _body_pose(model, data, base)
     T_world_wrist = np.eye(4)
     T_world_wrist[:3, :3], T_world_wrist[:3, 3] = R, wrist
@@ -313,22 +314,33 @@ def _check_flexion(model: mujoco.MjModel, fingers: list[Finger], R: np.ndarray, 
         notes.append(f"palm normal: out of the palm, the side the {finger.name} finger flexes to (sure)")
 
 
-def _mount(fingers: list[Finger], R: np.ndarray, human: np.ndarray, notes: list[str]) -> tuple[np.ndarray, float]:
-    """The wrist point (world) and the human-to-robot scale from finger lengths and knuckle positions."""
-    ratios = []
-    for f in fingers:
-        if f.name not in HUMAN_TIP:
-            continue
-        robot = np.linalg.norm(f.tip_point - f.base_point)
-        person = np.linalg.norm(human[HUMAN_TIP[f.name]] - human[HUMAN_MCP[f.name]])
-        ratios.append(robot / person)
+def _mount(fingers: list[Finger], R: np.ndarray, human: np.ndarray, palm_points: np.ndarray | None,
+           notes: list[str]) -> tuple[np.ndarray, float]:
+    """The wrist point (world) and the human-to-robot scale.
+
+    The human wrist maps to the palm's wrist-side edge (the palm geometry's lowest point along z, under the
+    knuckles); the scale is the robot's wrist-to-fingertip distance over the human's (median over the fingers
+    other than the thumb): scaled about the wrist, the human's fingertips at rest land on the robot's."""
+    x, y, z = R.T
     non_thumb = [f for f in fingers if f.name in HUMAN_TIP and f.name != "thumb"] or fingers
-    scale = float(np.clip(np.median(ratios) if ratios else 1.0, 0.5, 3.0))
-    robot_knuckles = np.mean([f.base_point for f in non_thumb], axis=0)
+    knuckles = np.mean([f.base_point for f in non_thumb], axis=0)
+    if palm_points is not None and len(palm_points):
+        edge = float((palm_points @ z).min())
+        source = "the palm geometry's wrist-side edge"
+    else:
+        edge = float(knuckles @ z) - 0.05
+        source = "5 cm below the knuckles (the palm has no geometry: unsure)"
     human_knuckles = np.mean([human[HUMAN_MCP.get(f.name, 9)] for f in non_thumb], axis=0)
-    wrist = robot_knuckles - R @ (scale * human_knuckles)
-    spread = np.std(ratios) / np.mean(ratios) if ratios else 1.0
-    notes.append(f"scale: {scale:.3f} (median robot/human finger length over {len(ratios)} fingers; "
-                 f"{'sure' if spread < 0.25 else 'unsure'}: they spread {spread * 100:.0f} %)")
-    notes.append("mount: the robot's knuckles (finger bases) on the scaled human knuckles, palm frames aligned")
+    ratios0 = [np.linalg.norm(f.tip_point - knuckles) / np.linalg.norm(human[HUMAN_TIP.get(f.name, 12)]
+               - human_knuckles) for f in non_thumb]
+    # across the palm (x, y) the human wrist sits where it does relative to the same fingers' knuckles
+    across = knuckles - float(np.median(ratios0)) * (x * human_knuckles[0] + y * human_knuckles[1])
+    wrist = across + z * (edge - across @ z)
+    ratios = [np.linalg.norm(f.tip_point - wrist) / np.linalg.norm(human[HUMAN_TIP.get(f.name, 12)] - human[0])
+              for f in non_thumb]
+    scale = float(np.clip(np.median(ratios), 0.5, 3.0))
+    spread = float(np.std(ratios) / np.mean(ratios))
+    notes.append(f"scale: {scale:.3f} (robot / human wrist-to-fingertip distance, median over {len(ratios)} fingers; "
+                 f"{'sure' if spread < 0.15 else 'unsure'}: they spread {spread * 100:.0f} %)")
+    notes.append(f"mount: the human wrist on {source}, under the knuckles; palm frames aligned")
     return wrist, scale

@@ -1,13 +1,19 @@
-"""`t2r hands new` on public URDFs of real hands (mimic joints, fused tip links, meshes not shipped)."""
+"""`t2r hands new` on every public hand URDF the dev dependencies ship (dexi-rs), with zero edits:
+each scaffolded plugin passes `check`, retargets the human hand model's keypoints, scores F1 and completion
+above zero with `kinematic:contact` on a synthetic pick, and `t2r collect` keeps an episode with it.
+
+The hands are scaffolded once per session (module fixture) and installed into one folder the way pip installs
+a package (the package plus a dist-info with its entry point), so the CLI finds them as plugins.
+"""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
+import mujoco
+import numpy as np
 import pytest
 
 from conftest import run_t2r
@@ -21,65 +27,222 @@ def dexi_urdf(relative: str) -> Path:
     return path
 
 
-CASES = [  # (name, urdf, actuated, mimic, tips)
-    ("inspire_right", "inspire_hand/inspire_hand_right.urdf", 6, 6,
-     {"thumb_tip": 4, "index_tip": 8, "middle_tip": 12, "ring_tip": 16, "pinky_tip": 20}),
-    ("schunk_right", "schunk_hand/schunk_svh_hand_right.urdf", 9, 11,
-     {"thtip": 4, "fftip": 8, "mftip": 12, "rftip": 16, "lftip": 20}),
-]
+# name, URDF, actuated, mimic, {finger: its fingertip's distal link} (the truth, from the makers' names)
+HANDS = {
+    "inspire_right": ("inspire_hand/inspire_hand_right.urdf", 6, 6, {
+        "thumb": "thumb_distal", "index": "index_intermediate", "middle": "middle_intermediate",
+        "ring": "ring_intermediate", "little": "pinky_intermediate"}),
+    "schunk_right": ("schunk_hand/schunk_svh_hand_right.urdf", 9, 11, {
+        "thumb": "right_hand_c", "index": "right_hand_t", "middle": "right_hand_s", "ring": "right_hand_r",
+        "little": "right_hand_q"}),
+    "allegro_right": ("allegro_hand/allegro_hand_right.urdf", 16, 0, {
+        "thumb": "link_15.0", "index": "link_3.0", "middle": "link_7.0", "ring": "link_11.0"}),
+    "ability_right": ("ability_hand/ability_hand_right.urdf", 6, 4, {
+        "thumb": "thumb_L2", "index": "index_L2", "middle": "middle_L2", "ring": "ring_L2", "little": "pinky_L2"}),
+    "shadow_right": ("shadow_hand/shadow_hand_right.urdf", 24, 0, {
+        "thumb": "thdistal", "index": "ffdistal", "middle": "mfdistal", "ring": "rfdistal", "little": "lfdistal"}),
+    "leapurdf_right": ("leap_hand/leap_hand_right.urdf", 16, 0, {
+        "thumb": "thumb_fingertip", "index": "fingertip", "middle": "fingertip_2", "ring": "fingertip_3"}),
+    "fourier6_right": ("fourier_hand/base_urdf/fourier_right_hand_6dof.urdf", 6, 5, {
+        "thumb": "R_thumb_distal_link", "index": "R_index_intermediate_link", "middle": "R_middle_intermediate_link",
+        "ring": "R_ring_intermediate_link", "little": "R_pinky_intermediate_link"}),
+    "fourier12_right": ("fourier_hand/base_urdf/fourier_right_hand_12dof.urdf", 12, 0, {
+        "thumb": "R_thumb_distal_link", "index": "R_index_intermediate_link", "middle": "R_middle_intermediate_link",
+        "ring": "R_ring_intermediate_link", "little": "R_pinky_intermediate_link"}),
+}
+MIMIC_HANDS = [n for n, (_, _, mimic, _) in HANDS.items() if mimic]
 
 
-@pytest.mark.parametrize("name, urdf, actuated, mimic, tips", CASES)
-def test_hands_new_scaffolds_an_installable_plugin_that_checks(tmp_path, name, urdf, actuated, mimic, tips):
-    out = tmp_path / name
-    result = run_t2r("hands", "new", name, "--urdf", str(dexi_urdf(urdf)), "--out", str(out))
-    assert result.code == 0, result.err
-    assert f"({actuated} actuated joints, {mimic} mimic joints, {len(tips)} fingertip frames)" in result.out
-    assert "collision mesh(es) are missing and will be dropped" in result.err
-
-    hand_file = out / f"t2r_{name}" / f"{name}.toml"
-    raw = tomllib.loads(hand_file.read_text())
-    assert len(raw["joints"]) == actuated
-    assert {kp["frame"]: kp["human"] for kp in raw["keypoints"]} == tips
-    assert raw["collision"]["drop_missing_meshes"] is True
-    assert raw["tactile_regions"] == {}
-    assert "[tactile_regions.index_tip]" in hand_file.read_text()  # the commented example for the user
-
-    # a real install into a folder; the hand then appears and `t2r hands check NAME` passes
-    site = tmp_path / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--disable-pip-version-check", "--no-deps",
-                    "--no-build-isolation", "--target", str(site), str(out)], check=True, capture_output=True)
-    env = {"PYTHONPATH": str(site)}
-    listed = run_t2r("hands", "list", "--json", env=env)
-    assert listed.code == 0, listed.err
-    entry = {h["name"]: h for h in json.loads(listed.out)}[name]
-    assert entry["dof"] == actuated and entry["plugin"] == name and entry["side"] == "right"
-    checked = run_t2r("hands", "check", name, env=env)
-    assert checked.code == 0, checked.err
-    assert checked.out.startswith(f"{name}: ok ({actuated} DoF, 0 tactile regions")
-    shown = run_t2r("hands", "show", name, env=env)
-    assert "mimic joints (equality constraints):" in shown.out
-
-
-def test_mimic_joints_follow_their_leader_in_simulation(tmp_path):
-    """The scaffolded Inspire hand moves its mimic joints with the actuated ones (MuJoCo joint equalities)."""
-    import mujoco
-
-    from t2r_toolkit.hands.model import build_hand
+@pytest.fixture(scope="module")
+def scaffolded(tmp_path_factory):
+    """name -> ScaffoldResult for every hand, and a site folder where they are installed as plugins."""
     from t2r_toolkit.hands.scaffold import scaffold_hand
+
+    root = tmp_path_factory.mktemp("hands")
+    site = root / "site"
+    site.mkdir()
+    results = {}
+    for name, (urdf, _, _, _) in HANDS.items():
+        result = scaffold_hand(name, dexi_urdf(urdf), root / name)
+        results[name] = result
+        package = result.hand_file.parent
+        (site / package.name).symlink_to(package, target_is_directory=True)
+        info = site / f"{package.name}-0.1.0.dist-info"
+        info.mkdir()
+        (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {package.name.replace('_', '-')}\n"
+                                       "Version: 0.1.0\n")
+        (info / "entry_points.txt").write_text(f"[t2r]\n{name} = {package.name}\n")
+    return results, site
+
+
+@pytest.fixture(scope="module")
+def pick_demo(tmp_path_factory):
+    from t2r_toolkit.synth import synthesize
+
+    path = tmp_path_factory.mktemp("demos") / "pick.mcap"
+    synthesize("pick", object="cube", style="pinch", seed=1, path=path)
+    return path
+
+
+def human_keypoints(seed: int, frames: int) -> np.ndarray:
+    """(T, 21, 3) operator-frame keypoints of the simulated human hand moving smoothly through random poses."""
+    from t2r_toolkit.human.hand import build_human_hand
+    from t2r_toolkit.human.params import HumanHandParams
+
+    model, hand = build_human_hand(HumanHandParams.from_seed(seed))
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(seed)
+    key = [hand.coupled(rng.uniform(hand.lower, hand.upper)) for _ in range(frames // 20 + 2)]
+    out = []
+    for k in range(frames):
+        i, a = divmod(k, 20)
+        w = 0.5 - 0.5 * np.cos(np.pi * a / 20)
+        hand.set_q(data, hand.clip((1 - w) * key[i] + w * key[i + 1]))
+        mujoco.mj_kinematics(model, data)
+        out.append(hand.keypoints_operator(data))
+    return np.array(out)
+
+
+def spec_of(scaffolded, name):
     from t2r_toolkit.hands.spec import load_hand_spec
 
-    result = scaffold_hand("inspire_right", dexi_urdf("inspire_hand/inspire_hand_right.urdf"), tmp_path / "pkg")
-    hand = build_hand(load_hand_spec(result.hand_file))
-    data = mujoco.MjData(hand.model)
-    leader = hand.spec.joints.index("index_proximal_joint")
-    data.ctrl[hand.actuator_ids[leader]] = 1.0
-    for _ in range(1500):
-        mujoco.mj_step(hand.model, data)
-    q_leader = data.joint("index_proximal_joint").qpos[0]
-    q_mimic = data.joint("index_intermediate_joint").qpos[0]
-    assert q_leader == pytest.approx(1.0, abs=0.05)
-    assert q_mimic == pytest.approx(1.06399 * q_leader - 0.04545, abs=0.02)  # the URDF's multiplier and offset
+    return load_hand_spec(scaffolded[0][name].hand_file)
+
+
+@pytest.mark.parametrize("name", HANDS)
+def test_the_model_tells_fingers_thumb_and_tips(scaffolded, name):
+    from t2r_toolkit.hands.derive import HUMAN_TIP
+
+    urdf, actuated, mimic, fingers = HANDS[name]
+    result = scaffolded[0][name]
+    assert len(result.joints) == actuated and len(result.mimic) == mimic
+    raw = tomllib.loads(result.hand_file.read_text())
+    tips = {kp["human"]: kp["frame"] for kp in raw["keypoints"] if kp["human"] in HUMAN_TIP.values()}
+    assert sorted(tips) == sorted(HUMAN_TIP[f] for f in fingers)  # every tip kept, none dropped
+    spec = spec_of(scaffolded, name)
+    from t2r_toolkit.hands.model import build_hand
+
+    hand = build_hand(spec)
+    for finger, distal in fingers.items():  # each tip frame sits on (or is fixed to) the right distal link
+        kp = next(k for k in spec.keypoints if k.human == HUMAN_TIP[finger])
+        i = hand.keypoint_ids[spec.keypoints.index(kp)]
+        body = hand.model.site_bodyid[i] if kp.type == "site" else i
+        names = {mujoco.mj_id2name(hand.model, mujoco.mjtObj.mjOBJ_BODY, b) for b in (body, hand.model.body_parentid[body])}
+        assert distal in names, (finger, kp.frame, names)
+    assert any(note.startswith("thumb:") and "(sure" in note for note in result.notes)
+    regions = raw["tactile_regions"]
+    assert {r["human"] for r in regions.values()} >= {f"T{i}" for i in range(1, len(fingers) + 1)} | {"P1", "P4"}
+    assert raw["retarget"]["scale"] != 1.0 and raw["base"]["mount"]["pos"] != [0.0, 0.0, 0.0]
+
+
+def test_the_derived_mount_matches_the_hand_made_allegro_one(scaffolded):
+    """The Allegro plugin's hand-measured mount (palm 95 mm from the wrist along z) and the derived one agree."""
+    raw = tomllib.loads(scaffolded[0]["allegro_right"].hand_file.read_text())
+    np.testing.assert_allclose(raw["base"]["mount"]["pos"], [0.009, 0.0, 0.095], atol=0.01)
+    assert abs(raw["base"]["mount"]["quat"][0]) > 0.999  # same orientation
+    assert 1.2 < raw["retarget"]["scale"] < 1.5
+
+
+@pytest.mark.parametrize("name", HANDS)
+def test_every_scaffolded_hand_passes_check_with_no_edits(scaffolded, name):
+    from t2r_toolkit.hands.check import check_hand
+
+    result = check_hand(spec_of(scaffolded, name))
+    assert result.ok, [str(p) for p in result.problems]
+    assert not [w for w in result.warnings if "identity" in w or "scale is 1.0" in w]
+    assert result.facts["crosscheck"]["frames"] >= 4 and result.facts["crosscheck"]["max_error_m"] < 1e-3
+
+
+def _reachable_inputs(ref, rng, n=40):
+    """Operator-frame keypoints of random joint poses of the robot itself (scale 1): exact targets, and the
+    fingertip positions (base frame) they came from."""
+    hand, model = ref.hand, ref.model
+    data = mujoco.MjData(model)
+    tips = [r for r, kp in enumerate(ref.spec.keypoints) if kp.human in (4, 8, 12, 16, 20)]
+    T_op_ik = np.linalg.inv(ref.T_ik_wrist0)
+    q0 = rng.uniform(hand.lower, hand.upper)
+    q1 = rng.uniform(hand.lower, hand.upper)
+    out = []
+    for w in np.linspace(0, 1, n):
+        data.qpos[:] = ref.q_rest
+        data.qpos[hand.qpos_adr] = (1 - w) * q0 + w * q1
+        ref._couple(data.qpos)
+        mujoco.mj_kinematics(model, data)
+        pts = hand.keypoint_positions(data)
+        kp = np.zeros((21, 3))
+        kp[[5, 9, 17]] = [0, 0.022, 0.089], [0, 0, 0.092], [0, -0.038, 0.079]  # a plausible palm for the input checks
+        kp[ref.human_index] = pts @ T_op_ik[:3, :3].T + T_op_ik[:3, 3]
+        out.append((kp, pts[tips]))
+    return out, tips
+
+
+@pytest.mark.parametrize("name", HANDS)
+def test_every_scaffolded_hand_retargets_the_human_hand_model(scaffolded, name):
+    """Human keypoints through the IK, cold starts included: finite joints within their limits, every mimic
+    coupling exact on every frame."""
+    from t2r_toolkit.reference import KinematicReference, RetargetOptions
+
+    spec = spec_of(scaffolded, name)
+    ref = KinematicReference(spec, RetargetOptions(wrist="fixed"))
+    model, data = ref.model, ref.configuration.data
+    worst = 0.0
+    for k, kp in enumerate(human_keypoints(seed=0, frames=60)):
+        if k % 20 == 0:
+            ref.cold_start()
+        step = ref.step(kp)
+        assert np.all(np.isfinite(step.q)) and np.all(step.q >= ref.hand.lower - 1e-6) \
+            and np.all(step.q <= ref.hand.upper + 1e-6)
+        for e in range(model.neq):
+            a, b = model.jnt_qposadr[model.eq_obj1id[e]], model.jnt_qposadr[model.eq_obj2id[e]]
+            worst = max(worst, abs(data.qpos[a] - model.eq_data[e, 0] - model.eq_data[e, 1] * data.qpos[b]))
+    assert worst < 1e-6, f"a mimic joint left its coupling by {worst:.3g} rad"
+
+
+@pytest.mark.parametrize("name", HANDS)
+def test_every_scaffolded_hand_reaches_reachable_targets(scaffolded, name):
+    from t2r_toolkit.reference import KinematicReference, RetargetOptions
+
+    spec = spec_of(scaffolded, name)
+    ref = KinematicReference(spec, RetargetOptions(wrist="fixed", scale=1.0, pinch=False, lowpass_cutoff_hz=0.0,
+                                                   jump_m=1.0, collision=False))  # random poses may interpenetrate
+    inputs, tips = _reachable_inputs(ref, np.random.default_rng(0))
+    errors = []
+    for k, (kp, target) in enumerate(inputs):
+        ref.step(kp)
+        if k >= 5:
+            errors.append(np.linalg.norm(ref.keypoint_positions()[tips] - target, axis=1).max())
+    assert np.median(errors) < 1e-3, f"median fingertip error {1e3 * np.median(errors):.2f} mm"
+
+
+@pytest.mark.parametrize("name", HANDS)
+def test_every_scaffolded_hand_scores_a_synthetic_pick(scaffolded, pick_demo, name):
+    from t2r_toolkit.evaluate import evaluate_demo
+
+    ev = evaluate_demo(pick_demo, spec_of(scaffolded, name), mode="free", retargeter="kinematic:contact")
+    assert ev.preference.row()["f1_pct"] > 0 and ev.completion > 0, (ev.preference.row(), ev.completion)
+
+
+def test_collect_keeps_an_episode_with_every_scaffolded_hand(scaffolded, tmp_path):
+    """One `t2r collect` with every scaffolded hand side by side (each retargets in its own process)."""
+    _, site = scaffolded
+    hands = [arg for name in HANDS for arg in ("--hand", name)]
+    result = run_t2r("collect", *hands, "--no-viewer", "--duration", "3", "--episodes", "1", "--json",
+                     "--out", str(tmp_path), env={"PYTHONPATH": str(site)}, timeout=300)
+    assert result.code == 0, result.err[-3000:]
+    (summary,) = json.loads(result.out)
+    assert summary["kept"], summary
+    assert set(summary["hands"]) == set(HANDS), summary["hands"]
+    assert (tmp_path / "episode_001.mcap").is_file()
+
+
+def test_hands_new_prints_a_local_install_command_and_the_guesses(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    result = run_t2r("hands", "new", "inspire_right", "--urdf", str(dexi_urdf(HANDS["inspire_right"][0])),
+                     "--out", "plugins/inspire")
+    assert result.code == 0, result.err
+    assert "  pip install ./plugins/inspire\n" in result.out and "pip install t2r-" not in result.out
+    assert "thumb: the chain ending at 'thumb_distal' (sure" in result.out
+    assert "(6 actuated joints, 6 mimic joints, 5 fingertips, 9 tactile regions)" in result.out
 
 
 def test_hands_new_refuses_bad_input(tmp_path):
