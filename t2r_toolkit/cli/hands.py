@@ -48,6 +48,12 @@ def list_hands(as_json: bool = typer.Option(False, "--json", help="Print JSON.")
 def show(
     name: str = typer.Argument(..., help="Hand name, alias or path to a hand file."),
     allow_outside: bool = typer.Option(False, "--allow-outside", help=ALLOW_OUTSIDE_HELP),
+    view: bool = typer.Option(False, "--view", help="Open the hand in the viewer: frames, keypoint "
+                              "correspondences, tactile regions."),
+    screenshot: Path | None = typer.Option(None, "--screenshot", help="With --view: save the view as a PNG (headless "
+                                           "Chromium) and exit."),
+    host: str = typer.Option("127.0.0.1", "--host", help="Viewer address; loopback unless you mean to share it."),
+    port: int = typer.Option(8080, "--port", help="Viewer port (0: a free one)."),
 ) -> None:
     """Joints with limits, the keypoint map, tactile regions with their geoms and human pairs."""
     import numpy as np
@@ -73,6 +79,31 @@ def show(
     typer.echo("\ntactile regions:")
     typer.echo(table(["REGION", "HUMAN", "SENSOR", "GEOMS"],
                      [(r, c.human, c.sensor or "-", " ".join(c.geoms)) for r, c in spec.tactile_regions.items()]))
+    if view or screenshot is not None:
+        _view(hand, screenshot, host, port)
+
+
+def _view(hand, screenshot: Path | None, host: str, port: int) -> None:
+    import time
+
+    from t2r_toolkit.cli.hand_view import build_scene
+    from t2r_toolkit.cli.hand_view import screenshot as take_screenshot
+    from t2r_toolkit.viewer import serve
+
+    server = serve(host, 0 if screenshot is not None else port)
+    try:
+        target, eye = build_scene(server, hand)
+        if screenshot is not None:
+            take_screenshot(server, target, eye, screenshot)
+            typer.echo(f"wrote {screenshot}")
+            return
+        typer.echo(f"viewer: http://{host}:{server.get_port()} (Ctrl-C to quit)")
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
 
 
 @app.command("check")

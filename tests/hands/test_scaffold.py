@@ -35,7 +35,7 @@ HANDS = {
     "schunk_right": ("schunk_hand/schunk_svh_hand_right.urdf", 9, 11, {
         "thumb": "right_hand_c", "index": "right_hand_t", "middle": "right_hand_s", "ring": "right_hand_r",
         "little": "right_hand_q"}),
-    "allegro_right": ("allegro_hand/allegro_hand_right.urdf", 16, 0, {
+    "allegrourdf_right": ("allegro_hand/allegro_hand_right.urdf", 16, 0, {
         "thumb": "link_15.0", "index": "link_3.0", "middle": "link_7.0", "ring": "link_11.0"}),
     "ability_right": ("ability_hand/ability_hand_right.urdf", 6, 4, {
         "thumb": "thumb_L2", "index": "index_L2", "middle": "middle_L2", "ring": "ring_L2", "little": "pinky_L2"}),
@@ -137,7 +137,7 @@ def test_the_model_tells_fingers_thumb_and_tips(scaffolded, name):
 
 def test_the_derived_mount_matches_the_hand_made_allegro_one(scaffolded):
     """The Allegro plugin's hand-measured mount (palm 95 mm from the wrist along z) and the derived one agree."""
-    raw = tomllib.loads(scaffolded[0]["allegro_right"].hand_file.read_text())
+    raw = tomllib.loads(scaffolded[0]["allegrourdf_right"].hand_file.read_text())
     np.testing.assert_allclose(raw["base"]["mount"]["pos"], [0.009, 0.0, 0.095], atol=0.01)
     assert abs(raw["base"]["mount"]["quat"][0]) > 0.999  # same orientation
     assert 1.2 < raw["retarget"]["scale"] < 1.5
