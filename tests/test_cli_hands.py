@@ -44,3 +44,25 @@ def test_unknown_hand_is_one_line_exit_2():
     result = t2r("hands", "show", "leapp", only_builtins=True)
     assert result.code == 2
     assert result.err == "error: no hand named 'leapp'; registered: leap, leap_right; did you mean 'leap'?\n"
+
+
+def test_hands_show_view_screenshot_renders_the_regions(tmp_path):
+    """`--view --screenshot` renders the viser page in headless Chromium: the tactile regions' colours show."""
+    from pathlib import Path
+
+    import numpy as np
+    import pytest
+    from PIL import Image
+
+    if not Path("/usr/bin/chromium").exists():
+        pytest.skip("no browser: needs Debian's chromium at /usr/bin/chromium (apt-get install chromium)")
+    shot = tmp_path / "leap.png"
+    result = t2r("hands", "show", "leap", "--view", "--screenshot", str(shot), only_builtins=True)
+    assert result.code == 0, result.err
+    assert f"wrote {shot}" in result.out
+    pixels = np.asarray(Image.open(shot).convert("RGB")).reshape(-1, 3).astype(int)
+    for colour in ((230, 80, 60), (60, 160, 230)):  # the first two regions (thumb_tip, index_tip), lit or shaded
+        direction = np.asarray(colour) / np.linalg.norm(colour)
+        norms = np.linalg.norm(pixels, axis=1)
+        close = (pixels @ direction) / np.maximum(norms, 1) > 0.995
+        assert (close & (norms > 60)).sum() > 50, colour
