@@ -1,0 +1,139 @@
+"""Every public hand URDF of the dev dependencies (dexi-rs) through `t2r hands new` with zero edits, side by side
+with the built-in LEAP hand: what was guessed, fingertip error on reachable targets, per-frame IK time, and F1 /
+completion of `kinematic:contact` on a synthetic pick (free mode, physics).
+
+    python benchmarks/bench_hands.py [--out benchmarks/results/hands.json]
+
+Reachable targets: the robot's own keypoint frames at joint poses along 3 sequences between random poses
+(scale 1, fixed wrist, no pinch or low-pass, collision avoidance off: random poses may interpenetrate), the
+first 5 frames of each (cold start) left out. Per-frame time: the IK (fixed wrist) on 300 frames of the
+simulated human hand moving through random poses, cold starts every 100 frames included.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from t2r_toolkit.evaluate import evaluate_demo
+from t2r_toolkit.hands.scaffold import scaffold_hand
+from t2r_toolkit.hands.spec import load_hand_spec
+from t2r_toolkit.plugins import get_plugins
+from t2r_toolkit.reference import KinematicReference, RetargetOptions
+
+HANDS = {  # name -> URDF inside dexi-rs' hand assets
+    "inspire_right": "inspire_hand/inspire_hand_right.urdf",
+    "schunk_right": "schunk_hand/schunk_svh_hand_right.urdf",
+    "allegrourdf_right": "allegro_hand/allegro_hand_right.urdf",
+    "ability_right": "ability_hand/ability_hand_right.urdf",
+    "shadow_right": "shadow_hand/shadow_hand_right.urdf",
+    "leapurdf_right": "leap_hand/leap_hand_right.urdf",
+    "fourier6_right": "fourier_hand/base_urdf/fourier_right_hand_6dof.urdf",
+    "fourier12_right": "fourier_hand/base_urdf/fourier_right_hand_12dof.urdf",
+}
+TIPS = (4, 8, 12, 16, 20)
+
+
+def human_keypoints(seed: int, frames: int) -> np.ndarray:
+    from t2r_toolkit.human.hand import build_human_hand
+    from t2r_toolkit.human.params import HumanHandParams
+
+    model, hand = build_human_hand(HumanHandParams.from_seed(seed))
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(seed)
+    key = [hand.coupled(rng.uniform(hand.lower, hand.upper)) for _ in range(frames // 30 + 2)]
+    out = []
+    for k in range(frames):
+        i, a = divmod(k, 30)
+        w = 0.5 - 0.5 * np.cos(np.pi * a / 30)
+        hand.set_q(data, hand.clip((1 - w) * key[i] + w * key[i + 1]))
+        mujoco.mj_kinematics(model, data)
+        out.append(hand.keypoints_operator(data))
+    return np.array(out)
+
+
+def reachable_error_mm(spec, seed: int = 0) -> dict:
+    ref = KinematicReference(spec, RetargetOptions(wrist="fixed", scale=1.0, pinch=False, lowpass_cutoff_hz=0.0,
+                                                   jump_m=1.0, collision=False))
+    hand, model = ref.hand, ref.model
+    data = mujoco.MjData(model)
+    tips = [r for r, kp in enumerate(ref.spec.keypoints) if kp.human in TIPS]
+    T_op_ik = np.linalg.inv(ref.T_ik_wrist0)
+    rng = np.random.default_rng(seed)
+    errors = []
+    for _ in range(3):
+        ref.reset()
+        q0, q1 = rng.uniform(hand.lower, hand.upper), rng.uniform(hand.lower, hand.upper)
+        for k, w in enumerate(np.linspace(0, 1, 60)):
+            data.qpos[:] = ref.q_rest
+            data.qpos[hand.qpos_adr] = (1 - w) * q0 + w * q1
+            if ref.couplings is not None:
+                ref.couplings.project(data.qpos)
+            mujoco.mj_kinematics(model, data)
+            pts = hand.keypoint_positions(data)
+            kp = np.zeros((21, 3))
+            kp[[5, 9, 17]] = [0, 0.022, 0.089], [0, 0, 0.092], [0, -0.038, 0.079]
+            kp[ref.human_index] = pts @ T_op_ik[:3, :3].T + T_op_ik[:3, 3]
+            ref.step(kp)
+            if k >= 5:
+                errors.append(1e3 * np.linalg.norm(ref.keypoint_positions()[tips] - pts[tips], axis=1).max())
+    return {"median": float(np.median(errors)), "p95": float(np.percentile(errors, 95))}
+
+
+def frame_ms(spec, keypoints: np.ndarray) -> float:
+    ref = KinematicReference(spec, RetargetOptions(wrist="fixed"))
+    times = []
+    for k, kp in enumerate(keypoints):
+        if k % 100 == 0:
+            ref.cold_start()
+        t0 = time.perf_counter()
+        ref.step(kp)
+        times.append(1e3 * (time.perf_counter() - t0))
+    return float(np.median(times))
+
+
+def score(spec, demo: Path) -> dict:
+    ev = evaluate_demo(demo, spec, mode="free", retargeter="kinematic:contact")
+    row = ev.preference.row()
+    return {"f1_pct": row["f1_pct"], "precision_pct": row["precision_pct"], "recall_pct": row["recall_pct"],
+            "completion": ev.completion}
+
+
+def main() -> None:
+    import dexi_rs
+
+    from t2r_toolkit.synth import synthesize
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hands.json")
+    args = parser.parse_args()
+    assets = Path(dexi_rs.__file__).parent / "resources" / "assets" / "robots" / "hands"
+    keypoints = human_keypoints(0, 300)
+    rows = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        demo = Path(tmp) / "pick.mcap"
+        synthesize("pick", object="cube", style="pinch", seed=1, path=demo)
+        leap = get_plugins().hands.get("leap")
+        rows["leap_right (built-in)"] = {"guessed": "hand-made", **score(leap, demo),
+                                         "reachable_tip_error_mm": reachable_error_mm(leap),
+                                         "frame_ms": frame_ms(leap, keypoints), "dof": leap.dof, "mimic": 0}
+        for name, urdf in HANDS.items():
+            result = scaffold_hand(name, assets / urdf, Path(tmp) / name)
+            spec = load_hand_spec(result.hand_file)
+            rows[name] = {"urdf": urdf, "guessed": result.notes, "dof": spec.dof, "mimic": len(result.mimic),
+                          **score(spec, demo), "reachable_tip_error_mm": reachable_error_mm(spec),
+                          "frame_ms": frame_ms(spec, keypoints)}
+            print(name, {k: v for k, v in rows[name].items() if k not in ("guessed", "urdf")}, flush=True)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"hands": rows, "note": "2 shared cores, under load"}, indent=2) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
