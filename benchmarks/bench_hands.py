@@ -21,11 +21,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from t2r_toolkit.evaluate import evaluate_demo
+from t2r_toolkit.eval.evaluate import evaluate_demo
 from t2r_toolkit.hands.scaffold import scaffold_hand
 from t2r_toolkit.hands.spec import load_hand_spec
 from t2r_toolkit.plugins import get_plugins
-from t2r_toolkit.reference import KinematicReference, RetargetOptions
+from t2r_toolkit.reference.ik import KinematicReference
+from t2r_toolkit.reference.options import RetargetOptions
 
 HANDS = {  # name -> URDF inside dexi-rs' hand assets
     "inspire_right": "inspire_hand/inspire_hand_right.urdf",
@@ -41,8 +42,8 @@ TIPS = (4, 8, 12, 16, 20)
 
 
 def human_keypoints(seed: int, frames: int) -> np.ndarray:
-    from t2r_toolkit.human.hand import build_human_hand
-    from t2r_toolkit.human.params import HumanHandParams
+    from t2r_toolkit.synth.human.hand import build_human_hand
+    from t2r_toolkit.synth.human.params import HumanHandParams
 
     model, hand = build_human_hand(HumanHandParams.from_seed(seed))
     data = mujoco.MjData(model)

@@ -31,7 +31,7 @@ HUMAN_POINT = (60, 120, 250)
 
 def human_targets(spec, side: str) -> np.ndarray:
     """The simulated human hand's rest keypoints, scaled by the hand file and put in the base body's frame."""
-    from t2r_toolkit.human.hand import build_human_hand
+    from t2r_toolkit.synth.human.hand import build_human_hand
 
     model, human = build_human_hand(side=side)
     data = mujoco.MjData(model)
@@ -112,7 +112,7 @@ def screenshot(server, target: np.ndarray, eye: np.ndarray, path: Path, *, size=
                     raise T2RError(f"Chromium did not open the viewer within {timeout:.0f} s")
                 time.sleep(0.1)
             client = next(iter(server.get_clients().values()))
-            from t2r_toolkit.collect_view import look_at
+            from t2r_toolkit.collect.view import look_at
 
             image = client.get_render(size[1], size[0], position=eye, wxyz=look_at(eye, target), timeout=timeout)
         finally:

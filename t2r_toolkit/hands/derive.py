@@ -267,7 +267,7 @@ def _name_fingers(fingers: list[Finger], side: str, notes: list[str]) -> tuple[n
     if len(others) >= 2:  # the line through the other fingers' bases, oriented towards the thumb
         bases = np.array([fingers[i].base_point for i in others]) - centre
         bases -= np.outer(bases @ z, z)
-        u, s, vt = np.linalg.svd(bases)
+        _, _, vt = np.linalg.svd(bases)
         axis = vt[0]
         lateral = axis if axis @ lateral >= 0 else -axis
     y_thumb = _unit(lateral)

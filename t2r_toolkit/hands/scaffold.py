@@ -62,7 +62,7 @@ class ScaffoldResult:
 
 def _human_rest_keypoints(side: str) -> np.ndarray:
     """The simulated human hand's rest keypoints in its operator frame, (21, 3) [m]."""
-    from t2r_toolkit.human.hand import build_human_hand
+    from t2r_toolkit.synth.human.hand import build_human_hand
 
     model, human = build_human_hand(side=side)
     data = mujoco.MjData(model)

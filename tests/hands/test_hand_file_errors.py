@@ -64,7 +64,7 @@ def test_infinite_scale_is_one_line_exit_2_not_a_crash(tmp_path):
 
 
 def test_retarget_options_refuse_non_finite_numbers():
-    from t2r_toolkit.reference import OptionsError, RetargetOptions
+    from t2r_toolkit.reference.options import OptionsError, RetargetOptions
 
     for bad in ({"scale": float("inf")}, {"scale": float("nan")}, {"jump_m": float("inf")}, {"damping": float("nan")},
                 {"scale": 11.0}):
