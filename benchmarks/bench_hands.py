@@ -13,6 +13,7 @@ simulated human hand moving through random poses, cold starts every 100 frames i
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import tempfile
 import time
@@ -37,6 +38,7 @@ HANDS = {  # name -> URDF inside dexi-rs' hand assets
     "leapurdf_right": "leap_hand/leap_hand_right.urdf",
     "fourier6_right": "fourier_hand/base_urdf/fourier_right_hand_6dof.urdf",
     "fourier12_right": "fourier_hand/base_urdf/fourier_right_hand_12dof.urdf",
+    "ghand_right": "ghand:assets/models/urdf/ghand_right.urdf",  # the ghand package's LEAP V1 Kaizen
 }
 TIPS = (4, 8, 12, 16, 20)
 
@@ -125,7 +127,10 @@ def main() -> None:
                                          "reachable_tip_error_mm": reachable_error_mm(leap),
                                          "frame_ms": frame_ms(leap, keypoints), "dof": leap.dof, "mimic": 0}
         for name, urdf in HANDS.items():
-            result = scaffold_hand(name, assets / urdf, Path(tmp) / name)
+            package, _, inner = urdf.partition(":")
+            path = (Path(importlib.util.find_spec(package).submodule_search_locations[0]) / inner if inner
+                    else assets / urdf)
+            result = scaffold_hand(name, path, Path(tmp) / name)
             spec = load_hand_spec(result.hand_file)
             rows[name] = {"urdf": urdf, "guessed": result.notes, "dof": spec.dof, "mimic": len(result.mimic),
                           **score(spec, demo), "reachable_tip_error_mm": reachable_error_mm(spec),

@@ -262,7 +262,8 @@ def _name_fingers(fingers: list[Finger], side: str, notes: list[str]) -> tuple[n
     others = [i for i in range(n) if i != thumb]
     z = _unit(np.mean(dirs[others], axis=0))
     centre = np.mean([fingers[i].base_point for i in others], axis=0)
-    towards_thumb = fingers[thumb].base_point - centre
+    thumb_mid = 0.5 * (fingers[thumb].base_point + fingers[thumb].tip_point)  # the thumb lies on the index's side
+    towards_thumb = thumb_mid - centre
     lateral = towards_thumb - z * (towards_thumb @ z)
     if len(others) >= 2:  # the line through the other fingers' bases, oriented towards the thumb
         bases = np.array([fingers[i].base_point for i in others]) - centre

@@ -149,6 +149,7 @@ def hand_mjspec(spec: HandSpec, *, base: BaseMode = "fixed", report: BuildReport
     else:
         _exclude_welded_parents(mj)
     _add_actuators(spec, mj)
+    _stiffen_couplings(spec, mj)
     _add_region_sensors(spec, mj)
     return mj
 
@@ -216,6 +217,22 @@ def _add_actuators(spec: HandSpec, mj: mujoco.MjSpec) -> None:
         if limit is not None:
             act.forcerange = [-limit, limit]
             act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+
+
+MIMIC_SOLREF = (0.005, 1.0)
+"""Time constant [s] and damping ratio of the joint equalities that couple mimic joints: stiffer than MuJoCo's
+default (0.02 s), so that a light mimic link pressed by a contact stays on its coupling (and inside its range)."""
+
+
+def _stiffen_couplings(spec: HandSpec, mj: mujoco.MjSpec) -> None:
+    """Mimic joints get the actuated joints' armature and stiff couplings (URDF mimic -> joint equality)."""
+    for eq in mj.equalities:
+        if eq.type != mujoco.mjtEq.mjEQ_JOINT:
+            continue
+        eq.solref = list(MIMIC_SOLREF)
+        joint = mj.joint(eq.name1)
+        if joint is not None and spec.actuators.armature is not None and not spec.actuators.from_model:
+            joint.armature = spec.actuators.armature
 
 
 def _add_region_sensors(spec: HandSpec, mj: mujoco.MjSpec) -> None:

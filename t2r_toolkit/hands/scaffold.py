@@ -292,7 +292,7 @@ def _palm_pads(robot, model, data, derived: Derived, points, notes) -> list[str]
         mid = 0.5 * (hi_y + lo_y)
         lo_y, hi_y = mid - 0.02, mid + 0.02
     inside = palm_pts[((palm_pts @ z) >= lo_z) & ((palm_pts @ z) <= knuckle_z)]
-    surface = float(np.percentile((inside if len(inside) else palm_pts) @ x, 95))
+    surface = float(((inside if len(inside) else palm_pts) @ x).max())  # the outermost palmar surface
     base_T = _pose(model, data, derived.base)
     link = next(link for link in robot.links if link.name == derived.base)
     names = []

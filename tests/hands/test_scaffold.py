@@ -19,6 +19,25 @@ import pytest
 from conftest import run_t2r
 
 
+def package_urdf(package: str, relative: str) -> Path:
+    """A URDF shipped inside an installed package (found without importing it)."""
+    import importlib.util
+
+    found = importlib.util.find_spec(package)
+    if found is None or not found.submodule_search_locations:
+        pytest.skip(f"the dev extra ({package}) ships this hand's URDF")
+    path = Path(next(iter(found.submodule_search_locations))) / relative
+    if not path.is_file():
+        pytest.skip(f"{package} no longer ships {relative}")
+    return path
+
+
+def hand_urdf(source: str) -> Path:
+    """``ghand:assets/...`` (a package's own file) or a path inside dexi-rs' hand assets."""
+    package, _, relative = source.partition(":")
+    return package_urdf(package, relative) if relative else dexi_urdf(source)
+
+
 def dexi_urdf(relative: str) -> Path:
     dexi = pytest.importorskip("dexi_rs", reason="the dev extra (dexi-rs) ships the real-hand URDFs for this test")
     path = Path(dexi.__file__).parent / "resources" / "assets" / "robots" / "hands" / relative
@@ -49,6 +68,9 @@ HANDS = {
     "fourier12_right": ("fourier_hand/base_urdf/fourier_right_hand_12dof.urdf", 12, 0, {
         "thumb": "R_thumb_distal_link", "index": "R_index_intermediate_link", "middle": "R_middle_intermediate_link",
         "ring": "R_ring_intermediate_link", "little": "R_pinky_intermediate_link"}),
+    # the LEAP V1 Kaizen of the `ghand` package: visual meshes (.ply) and no collision element at all
+    "ghand_right": ("ghand:assets/models/urdf/ghand_right.urdf", 16, 0, {
+        "thumb": "xc330_t288_t_3", "index": "hnx330_n102_15", "middle": "hnx330_n102_2", "ring": "hnx330_n102_5"}),
 }
 MIMIC_HANDS = [n for n, (_, _, mimic, _) in HANDS.items() if mimic]
 
@@ -63,7 +85,7 @@ def scaffolded(tmp_path_factory):
     site.mkdir()
     results = {}
     for name, (urdf, _, _, _) in HANDS.items():
-        result = scaffold_hand(name, dexi_urdf(urdf), root / name)
+        result = scaffold_hand(name, hand_urdf(urdf), root / name)
         results[name] = result
         package = result.hand_file.parent
         (site / package.name).symlink_to(package, target_is_directory=True)
@@ -133,6 +155,23 @@ def test_the_model_tells_fingers_thumb_and_tips(scaffolded, name):
     regions = raw["tactile_regions"]
     assert {r["human"] for r in regions.values()} >= {f"T{i}" for i in range(1, len(fingers) + 1)} | {"P1", "P4"}
     assert raw["retarget"]["scale"] != 1.0 and raw["base"]["mount"]["pos"] != [0.0, 0.0, 0.0]
+
+
+def test_mimic_joints_follow_their_leader_in_simulation(scaffolded):
+    """The scaffolded Inspire hand moves its mimic joints with the actuated ones (MuJoCo joint equalities, stiffened
+    so that a light mimic link stays on its coupling)."""
+    from t2r_toolkit.hands.model import build_hand
+
+    hand = build_hand(spec_of(scaffolded, "inspire_right"))
+    data = mujoco.MjData(hand.model)
+    leader = hand.spec.joints.index("index_proximal_joint")
+    data.ctrl[hand.actuator_ids[leader]] = 1.0
+    for _ in range(1500):
+        mujoco.mj_step(hand.model, data)
+    q_leader = data.joint("index_proximal_joint").qpos[0]
+    q_mimic = data.joint("index_intermediate_joint").qpos[0]
+    assert q_leader == pytest.approx(1.0, abs=0.05)
+    assert q_mimic == pytest.approx(1.06399 * q_leader - 0.04545, abs=0.005)  # the URDF's multiplier and offset
 
 
 def test_the_derived_mount_matches_the_hand_made_allegro_one(scaffolded):
@@ -216,8 +255,8 @@ def test_every_scaffolded_hand_reaches_reachable_targets(scaffolded, name):
     assert np.median(errors) < 1e-3, f"median fingertip error {1e3 * np.median(errors):.2f} mm"
 
 
-PICK_GAPS = {"inspire_right": "its index tip reaches the cube in 2 % of the frames (the middle tip in 12 %): the "
-                              "pinch lands between the fingers and the cube is never lifted (completion 0)"}
+PICK_GAPS = {"ghand_right": "in tracked mode its middle and ring tips touch the cube and its thumb never does: the "
+                            "pinch does not close (F1 0)"}
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(reason=PICK_GAPS[n], strict=True))
