@@ -75,6 +75,7 @@ def check_hand(spec: HandSpec, *, samples: int = 20, seed: int = 0) -> CheckResu
                                    f"(> {FK_TOLERANCE_M * 1e3:.0f} mm): a mimic coupling, fused body or frame was "
                                    "imported wrongly"))
     _check_stages(hand, result)
+    result.warnings += _mimic_range_warnings(hand.model)
     mount = spec.base.mount
     if np.allclose(mount.pos, 0) and np.allclose(np.abs(mount.wxyz()[0]), 1):
         result.warnings.append("base.mount is the identity: the base body sits exactly on the human wrist frame; "
@@ -192,6 +193,28 @@ def _check_stages(hand: HandModel, result: CheckResult) -> None:
                 result.problems.append(ConfigError(file, where, f"{kp.frame!r} lies on the axis of joint {jname!r} "
                                                    f"({off_axis * 1e3:.1f} mm from it): a fingertip keypoint must be "
                                                    "the tip, beyond the finger's last joint"))
+
+
+def _mimic_range_warnings(model: mujoco.MjModel) -> list[str]:
+    """A mimic joint whose range holds less than half of its leader's range mapped through the coupling pins the
+    leader (the IK keeps both inside their ranges)."""
+    out = []
+    for e in range(model.neq):
+        if model.eq_type[e] != mujoco.mjtEq.mjEQ_JOINT or model.eq_obj2id[e] < 0:
+            continue
+        j1, j2 = model.eq_obj1id[e], model.eq_obj2id[e]
+        if not (model.jnt_limited[j1] and model.jnt_limited[j2]):
+            continue
+        c0, c1 = model.eq_data[e, :2]
+        lo, hi = sorted(c0 + c1 * model.jnt_range[j2])
+        overlap = max(0.0, min(hi, model.jnt_range[j1, 1]) - max(lo, model.jnt_range[j1, 0]))
+        if hi - lo > 1e-9 and overlap < 0.5 * (hi - lo):
+            name1 = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j1)
+            name2 = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j2)
+            out.append(f"mimic joint {name1!r}: its range {model.jnt_range[j1].round(3).tolist()} holds "
+                       f"{100 * overlap / (hi - lo):.0f} % of {name2!r}'s range through the coupling: {name2!r} can "
+                       "hardly move (an inconsistent URDF?)")
+    return out
 
 
 def _subtree(model: mujoco.MjModel, root: int) -> list[int]:

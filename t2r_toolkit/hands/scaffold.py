@@ -85,6 +85,7 @@ def scaffold_hand(name: str, urdf_path: Path, out: Path, *, side: str | None = N
     if not actuated:
         raise T2RError(f"{urdf_path.name}: no movable joints (revolute, continuous, prismatic) found")
 
+    notes_urdf = _fix_mimic_ranges(robot)
     package = f"t2r_{name}"
     pkg_dir = out / package
     pkg_dir.mkdir(parents=True, exist_ok=True)
@@ -99,7 +100,7 @@ def scaffold_hand(name: str, urdf_path: Path, out: Path, *, side: str | None = N
     model, data = _compile(robot, pkg_dir)
     points = _world_points(robot, model, data, visual_points)
     derived = derive(robot, model, points, side=side, human_keypoints=_human_rest_keypoints(side))
-    notes = list(derived.notes)
+    notes = [*notes_urdf, *derived.notes]
     tree = Tree.of(robot)
     _bone_collisions(robot, tree, model, data, derived, usable, notes)
     pads = _palm_pads(robot, model, data, derived, points, notes)
@@ -115,6 +116,28 @@ def scaffold_hand(name: str, urdf_path: Path, out: Path, *, side: str | None = N
     (out / "pyproject.toml").write_text(_pyproject(name, package))
     return ScaffoldResult(out, hand_file, actuated, mimic, {frame: finger for frame, (finger, _) in tips.items()},
                           {r: g for r, (g, _, _) in regions.items()}, notes, warnings)
+
+
+def _fix_mimic_ranges(robot) -> list[str]:
+    """A mimic joint whose range holds less than half of its leader's range mapped through the coupling (public
+    URDFs mirror a left hand's ranges and forget the multiplier's sign) pins its leader: give it the mapped range."""
+    joints = {j.name: j for j in robot.joints}
+    notes = []
+    for j in robot.joints:
+        leader = joints.get(j.mimic.joint) if j.mimic is not None else None
+        if leader is None or j.limit is None or leader.limit is None or leader.limit.lower is None \
+                or j.limit.lower is None:
+            continue
+        m = 1.0 if j.mimic.multiplier is None else float(j.mimic.multiplier)
+        o = float(j.mimic.offset or 0.0)
+        lo, hi = sorted((m * leader.limit.lower + o, m * leader.limit.upper + o))
+        overlap = max(0.0, min(hi, j.limit.upper) - max(lo, j.limit.lower))
+        if hi - lo > 1e-9 and overlap < 0.5 * (hi - lo):
+            notes.append(f"mimic joint {j.name!r}: its range [{j.limit.lower:+.3f}, {j.limit.upper:+.3f}] contradicts "
+                         f"its coupling to {leader.name!r} (which maps to [{lo:+.3f}, {hi:+.3f}]); set to the mapped "
+                         "range (sure: the URDF is inconsistent)")
+            j.limit.lower, j.limit.upper = lo, hi
+    return notes
 
 
 def _copy_meshes(robot, urdf_dir: Path, pkg_dir: Path, warnings: list[str]):

@@ -72,6 +72,21 @@ HANDS = {
     "ghand_right": ("ghand:assets/models/urdf/ghand_right.urdf", 16, 0, {
         "thumb": "xc330_t288_t_3", "index": "hnx330_n102_15", "middle": "hnx330_n102_2", "ring": "hnx330_n102_5"}),
 }
+LEFT = {  # the left hands dexi-rs ships, with the same truth (the makers mirror the link names with the hand)
+    "inspire_left": ("inspire_hand/inspire_hand_left.urdf", 6, 6, HANDS["inspire_right"][3]),
+    "schunk_left": ("schunk_hand/schunk_svh_hand_left.urdf", 9, 11, {
+        f: d.replace("right_", "left_") for f, d in HANDS["schunk_right"][3].items()}),
+    "ability_left": ("ability_hand/ability_hand_left.urdf", 6, 4, HANDS["ability_right"][3]),
+    "shadow_left": ("shadow_hand/shadow_hand_left.urdf", 24, 0, HANDS["shadow_right"][3]),
+    "leapurdf_left": ("leap_hand/leap_hand_left.urdf", 16, 0, HANDS["leapurdf_right"][3]),
+    "fourier6_left": ("fourier_hand/base_urdf/fourier_left_hand_6dof.urdf", 6, 5, {
+        f: d.replace("R_", "L_") for f, d in HANDS["fourier6_right"][3].items()}),
+    "fourier12_left": ("fourier_hand/base_urdf/fourier_left_hand_12dof.urdf", 12, 0, {
+        f: d.replace("R_", "L_") for f, d in HANDS["fourier12_right"][3].items()}),
+}
+"""The Allegro's left URDF numbers its fingers the other way round (link_11.0 is the finger next to the thumb):
+checked, retargeted and scored like the rest below, but with the truth from its geometry it is left out here."""
+HANDS.update(LEFT)
 MIMIC_HANDS = [n for n, (_, _, mimic, _) in HANDS.items() if mimic]
 
 
@@ -99,19 +114,27 @@ def scaffolded(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def pick_demo(tmp_path_factory):
+    """side -> one synthetic pick (a pinch on the cube) by a human hand of that side, made when first asked for."""
     from t2r_toolkit.synth import synthesize
 
-    path = tmp_path_factory.mktemp("demos") / "pick.mcap"
-    synthesize("pick", object="cube", style="pinch", seed=1, path=path)
-    return path
+    folder = tmp_path_factory.mktemp("demos")
+
+    class Demos(dict):
+        def __missing__(self, side):
+            path = folder / f"pick_{side}.mcap"
+            synthesize("pick", object="cube", style="pinch", seed=1, side=side, path=path)
+            self[side] = path
+            return path
+
+    return Demos()
 
 
-def human_keypoints(seed: int, frames: int) -> np.ndarray:
+def human_keypoints(seed: int, frames: int, side: str = "right") -> np.ndarray:
     """(T, 21, 3) operator-frame keypoints of the simulated human hand moving smoothly through random poses."""
     from t2r_toolkit.synth.human.hand import build_human_hand
     from t2r_toolkit.synth.human.params import HumanHandParams
 
-    model, hand = build_human_hand(HumanHandParams.from_seed(seed))
+    model, hand = build_human_hand(HumanHandParams.from_seed(seed), side=side)
     data = mujoco.MjData(model)
     rng = np.random.default_rng(seed)
     key = [hand.coupled(rng.uniform(hand.lower, hand.upper)) for _ in range(frames // 20 + 2)]
@@ -226,7 +249,7 @@ def test_every_scaffolded_hand_retargets_the_human_hand_model(scaffolded, name):
     ref = KinematicReference(spec, RetargetOptions(wrist="fixed"))
     model, data = ref.model, ref.configuration.data
     worst = 0.0
-    for k, kp in enumerate(human_keypoints(seed=0, frames=60)):
+    for k, kp in enumerate(human_keypoints(seed=0, frames=60, side=spec.side)):
         if k % 20 == 0:
             ref.cold_start()
         step = ref.step(kp)
@@ -264,20 +287,24 @@ PICK_GAPS = {"ghand_right": "in tracked mode its middle and ring tips touch the 
 def test_every_scaffolded_hand_scores_a_synthetic_pick(scaffolded, pick_demo, name):
     from t2r_toolkit.eval.evaluate import evaluate_demo
 
-    ev = evaluate_demo(pick_demo, spec_of(scaffolded, name), mode="free", retargeter="kinematic:contact")
+    spec = spec_of(scaffolded, name)
+    ev = evaluate_demo(pick_demo[spec.side], spec, mode="free", retargeter="kinematic:contact")
     assert ev.preference.row()["f1_pct"] > 0 and ev.completion > 0, (ev.preference.row(), ev.completion)
 
 
-def test_collect_keeps_an_episode_with_every_scaffolded_hand(scaffolded, tmp_path):
-    """One `t2r collect` with every scaffolded hand side by side (each retargets in its own process)."""
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_collect_keeps_an_episode_with_every_scaffolded_hand(scaffolded, tmp_path, side):
+    """One `t2r collect` per side with every scaffolded hand of it side by side (each retargets in its own
+    process) on the synthetic demonstrator of that side."""
     _, site = scaffolded
-    hands = [arg for name in HANDS for arg in ("--hand", name)]
-    result = run_t2r("collect", *hands, "--no-viewer", "--duration", "3", "--episodes", "1", "--json",
-                     "--out", str(tmp_path), env={"PYTHONPATH": str(site)}, timeout=300)
+    names = [n for n in HANDS if n.endswith(f"_{side}")]
+    hands = [arg for name in names for arg in ("--hand", name)]
+    result = run_t2r("collect", *hands, "--source", f"synthetic:pick?side={side}", "--no-viewer", "--duration", "3",
+                     "--episodes", "1", "--json", "--out", str(tmp_path), env={"PYTHONPATH": str(site)}, timeout=300)
     assert result.code == 0, result.err[-3000:]
     (summary,) = json.loads(result.out)
     assert summary["kept"], summary
-    assert set(summary["hands"]) == set(HANDS), summary["hands"]
+    assert set(summary["hands"]) == set(names), summary["hands"]
     assert (tmp_path / "episode_001.mcap").is_file()
 
 
@@ -297,3 +324,16 @@ def test_hands_new_refuses_bad_input(tmp_path):
     bad_name = run_t2r("hands", "new", "Bad-Name", "--urdf", str(dexi_urdf("inspire_hand/inspire_hand_right.urdf")),
                        "--out", str(tmp_path / "o"))
     assert bad_name.code == 2 and "lower_snake_case" in bad_name.err
+
+
+def test_an_inconsistent_mimic_range_is_fixed_and_said(scaffolded):
+    """dexi-rs' left Schunk mirrors the thumb's ranges but keeps a +1 multiplier: the mimic joint's range would pin
+    its leader at 0 (the IK's reachable-target error was 44 mm). The scaffold gives it the coupled range."""
+    import yourdfpy
+
+    result = scaffolded[0]["schunk_left"]
+    assert any(n.startswith("mimic joint 'left_hand_j5': its range [-0.988, +0.000] contradicts") for n in result.notes)
+    robot = yourdfpy.URDF.load(str(result.hand_file.with_suffix(".urdf")), build_scene_graph=False,
+                               load_meshes=False).robot
+    j5 = next(j for j in robot.joints if j.name == "left_hand_j5")
+    assert (j5.limit.lower, j5.limit.upper) == pytest.approx((0.0, 0.9879))
