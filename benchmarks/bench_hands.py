@@ -39,15 +39,23 @@ HANDS = {  # name -> URDF inside dexi-rs' hand assets
     "fourier6_right": "fourier_hand/base_urdf/fourier_right_hand_6dof.urdf",
     "fourier12_right": "fourier_hand/base_urdf/fourier_right_hand_12dof.urdf",
     "ghand_right": "ghand:assets/models/urdf/ghand_right.urdf",  # the ghand package's LEAP V1 Kaizen
+    "inspire_left": "inspire_hand/inspire_hand_left.urdf",
+    "schunk_left": "schunk_hand/schunk_svh_hand_left.urdf",
+    "allegrourdf_left": "allegro_hand/allegro_hand_left.urdf",
+    "ability_left": "ability_hand/ability_hand_left.urdf",
+    "shadow_left": "shadow_hand/shadow_hand_left.urdf",
+    "leapurdf_left": "leap_hand/leap_hand_left.urdf",
+    "fourier6_left": "fourier_hand/base_urdf/fourier_left_hand_6dof.urdf",
+    "fourier12_left": "fourier_hand/base_urdf/fourier_left_hand_12dof.urdf",
 }
 TIPS = (4, 8, 12, 16, 20)
 
 
-def human_keypoints(seed: int, frames: int) -> np.ndarray:
+def human_keypoints(seed: int, frames: int, side: str = "right") -> np.ndarray:
     from t2r_toolkit.synth.human.hand import build_human_hand
     from t2r_toolkit.synth.human.params import HumanHandParams
 
-    model, hand = build_human_hand(HumanHandParams.from_seed(seed))
+    model, hand = build_human_hand(HumanHandParams.from_seed(seed), side=side)
     data = mujoco.MjData(model)
     rng = np.random.default_rng(seed)
     key = [hand.coupled(rng.uniform(hand.lower, hand.upper)) for _ in range(frames // 30 + 2)]
@@ -117,15 +125,16 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hands.json")
     args = parser.parse_args()
     assets = Path(dexi_rs.__file__).parent / "resources" / "assets" / "robots" / "hands"
-    keypoints = human_keypoints(0, 300)
+    keypoints = {side: human_keypoints(0, 300, side) for side in ("right", "left")}
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
-        demo = Path(tmp) / "pick.mcap"
-        synthesize("pick", object="cube", style="pinch", seed=1, path=demo)
+        demos = {side: Path(tmp) / f"pick_{side}.mcap" for side in ("right", "left")}
+        for side, demo in demos.items():
+            synthesize("pick", object="cube", style="pinch", seed=1, side=side, path=demo)
         leap = get_plugins().hands.get("leap")
-        rows["leap_right (built-in)"] = {"guessed": "hand-made", **score(leap, demo),
+        rows["leap_right (built-in)"] = {"guessed": "hand-made", **score(leap, demos["right"]),
                                          "reachable_tip_error_mm": reachable_error_mm(leap),
-                                         "frame_ms": frame_ms(leap, keypoints), "dof": leap.dof, "mimic": 0}
+                                         "frame_ms": frame_ms(leap, keypoints["right"]), "dof": leap.dof, "mimic": 0}
         for name, urdf in HANDS.items():
             package, _, inner = urdf.partition(":")
             path = (Path(importlib.util.find_spec(package).submodule_search_locations[0]) / inner if inner
@@ -133,8 +142,8 @@ def main() -> None:
             result = scaffold_hand(name, path, Path(tmp) / name)
             spec = load_hand_spec(result.hand_file)
             rows[name] = {"urdf": urdf, "guessed": result.notes, "dof": spec.dof, "mimic": len(result.mimic),
-                          **score(spec, demo), "reachable_tip_error_mm": reachable_error_mm(spec),
-                          "frame_ms": frame_ms(spec, keypoints)}
+                          **score(spec, demos[spec.side]), "reachable_tip_error_mm": reachable_error_mm(spec),
+                          "frame_ms": frame_ms(spec, keypoints[spec.side])}
             print(name, {k: v for k, v in rows[name].items() if k not in ("guessed", "urdf")}, flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"hands": rows, "note": "2 shared cores, under load"}, indent=2) + "\n")
