@@ -427,6 +427,7 @@ class KinematicReference(LevenbergMarquardt):
         q = np.clip(hand_q, self.hand.lower, self.hand.upper)
         clipped = not np.array_equal(q, hand_q)
         data.qpos[self.hand.qpos_adr] = q
+        self._couple(data.qpos)  # mimic joints follow a clipped leader
         q_base = base_pose = None
         if self.floating:
             base_q = data.qpos[self.base_qpos_adr]
