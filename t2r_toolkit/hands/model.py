@@ -309,6 +309,8 @@ class HandModel:
     def region_forces(self, data: mujoco.MjData | np.ndarray) -> np.ndarray:
         """Magnitude of the net contact force on each tactile region [N], ``(K,)`` (or ``(N, K)`` for batched sensordata)."""
         sensordata = data.sensordata if isinstance(data, mujoco.MjData) else np.asarray(data)
+        if not self._region_rows:  # a hand without tactile regions (`t2r hands check` fails it) feels nothing
+            return np.zeros((*sensordata.shape[:-1], 0))
         out = []
         for rows in self._region_rows:
             vec = sensordata[..., rows].sum(axis=-2)  # sum of the region's geom net-force vectors

@@ -106,3 +106,16 @@ def test_identity_mount_and_unit_scale_warn_but_pass(tmp_path):
     assert "warning: base.mount is the identity" in result.err
     assert "warning: retarget.scale is 1.0" in result.err
     assert result.out.startswith("two: ok (2 DoF, 1 tactile regions")
+
+
+def test_a_hand_without_regions_reads_empty_region_forces(tmp_path):
+    """eval and collect crashed in `region_forces` (`need at least one array to stack`) on such a hand."""
+    import mujoco
+    import numpy as np
+
+    from t2r_toolkit.hands.model import build_hand
+
+    hand = build_hand(load_hand_spec(two_finger_hand(tmp_path, regions="")))
+    data = mujoco.MjData(hand.model)
+    assert hand.region_forces(data).shape == (0,)
+    assert hand.region_forces(np.zeros((5, hand.model.nsensordata))).shape == (5, 0)
