@@ -334,7 +334,7 @@ def _palm_pads(robot, model, data, derived: Derived, points, notes) -> list[str]
         link.collisions.append(col)
         names.append(name)
     notes.append(f"palm pads: 4 boxes of {1e3 * (hi_y - lo_y) / 2:.0f} x {1e3 * (knuckle_z - lo_z) / 2:.0f} mm on "
-                 f"{derived.base!r}'s palmar face (from its geometry: {'sure' if len(inside) else 'unsure'})")
+                 f"the palmar face of {derived.base!r} (from its geometry: {'sure' if len(inside) else 'unsure'})")
     return names
 
 
