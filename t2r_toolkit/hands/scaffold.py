@@ -91,10 +91,7 @@ def scaffold_hand(name: str, urdf_path: Path, out: Path, *, side: str | None = N
     pkg_dir.mkdir(parents=True, exist_ok=True)
     warnings: list[str] = []
     visual_points, usable = _copy_meshes(robot, urdf_path.parent, pkg_dir, warnings)
-    for link in robot.links:  # fit boxes to the visual meshes of links whose collisions are unusable
-        if not usable[link.name] and link.name in visual_points:
-            link.collisions = [_collision(f"{link.name}", fit_box(visual_points[link.name], "visual mesh"))]
-            usable[link.name] = True
+    _fit_visual_boxes(robot, visual_points, usable)
     _name_collisions(robot)
 
     model, data = _compile(robot, pkg_dir)
@@ -198,6 +195,30 @@ def _copy_meshes(robot, urdf_dir: Path, pkg_dir: Path, warnings: list[str]):
         warnings.append(f"{len(set(missing))} mesh file(s) named by the URDF are not on disk; the links they shaped got "
                         "boxes (fitted to the visual mesh, or along the bone)")
     return visual_points, usable
+
+
+def _fit_visual_boxes(robot, visual_points: dict[str, np.ndarray], usable: dict[str, bool]) -> None:
+    """One box per rigid part: the visual points of a link and of every link fixed below it that has no usable
+    collision, fitted together on the part's top link (a finger phalanx drawn as a motor, a bracket and a cover is
+    one box, not three overlapping ones that jam the finger)."""
+    joints = {j.child: j for j in robot.joints}
+    links = {link.name: link for link in robot.links}
+    owner_of: dict[str, tuple[str, np.ndarray]] = {}
+    for name in links:
+        T, top = np.eye(4), name
+        while top in joints and joints[top].type == "fixed" and not usable[joints[top].parent]:
+            T = (np.eye(4) if joints[top].origin is None else np.asarray(joints[top].origin, float)) @ T
+            top = joints[top].parent
+        owner_of[name] = (top, T)
+    parts: dict[str, list[np.ndarray]] = {}
+    for name, pts in visual_points.items():
+        if usable[name]:
+            continue
+        top, T = owner_of[name]
+        parts.setdefault(top, []).append(pts @ T[:3, :3].T + T[:3, 3])
+    for top, pts in parts.items():
+        links[top].collisions = [_collision(top, fit_box(np.concatenate(pts), "visual mesh"))]
+        usable[top] = True
 
 
 def _collision(name: str, box: Box) -> yourdfpy.Collision:

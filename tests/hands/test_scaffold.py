@@ -278,8 +278,7 @@ def test_every_scaffolded_hand_reaches_reachable_targets(scaffolded, name):
     assert np.median(errors) < 1e-3, f"median fingertip error {1e3 * np.median(errors):.2f} mm"
 
 
-PICK_GAPS = {"ghand_right": "in tracked mode its middle and ring tips touch the cube and its thumb never does: the "
-                            "pinch does not close (F1 0)"}
+PICK_GAPS: dict[str, str] = {}
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(reason=PICK_GAPS[n], strict=True))
@@ -337,3 +336,16 @@ def test_an_inconsistent_mimic_range_is_fixed_and_said(scaffolded):
                                load_meshes=False).robot
     j5 = next(j for j in robot.joints if j.name == "left_hand_j5")
     assert (j5.limit.lower, j5.limit.upper) == pytest.approx((0.0, 0.9879))
+
+
+def test_one_box_per_rigid_part_from_visual_meshes(scaffolded):
+    """The Kaizen URDF draws each phalanx as a motor, brackets and covers on fixed links, with no collision: one box
+    fitted to the part's visuals together (21 geoms; a box per fixed link, 107, jammed the thumb: 130 mm IK error
+    and F1 0 on the pick)."""
+    from t2r_toolkit.hands.model import build_hand
+
+    hand = build_hand(spec_of(scaffolded, "ghand_right"))
+    moving = {int(hand.model.jnt_bodyid[j]) for j in range(hand.model.njnt)}
+    bodies_with_geoms = {int(b) for b in hand.model.geom_bodyid}
+    assert bodies_with_geoms - {hand.base_body_id} <= moving  # boxes sit on moving links (and the palm) only
+    assert hand.model.ngeom <= len(moving) + 1 + 4 + 1  # one per part, the palm, its four pads
