@@ -17,9 +17,9 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-BONE_WIDTH = 0.45
+BONE_WIDTH = 0.35
 """Section of a bone box as a fraction of its length, clipped to `BONE_WIDTH_M`."""
-BONE_WIDTH_M = (0.010, 0.022)
+BONE_WIDTH_M = (0.008, 0.016)
 PAD_THICKNESS_M = 0.0025
 MAX_MESH_POINTS = 4000
 
