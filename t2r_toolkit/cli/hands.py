@@ -17,13 +17,17 @@ if TYPE_CHECKING:
 app = typer.Typer(help="Robot hands: list, show, check, and scaffold a new hand plugin.", no_args_is_help=True)
 
 
-def get_hand_spec(name_or_path: str) -> HandSpec:
-    """A registered hand by name or alias, or a hand file by path."""
+ALLOW_OUTSIDE_HELP = "Let a hand file given by path read a model (and meshes, includes) outside its own folder."
+
+
+def get_hand_spec(name_or_path: str, *, allow_outside: bool = False) -> HandSpec:
+    """A registered hand by name or alias, or a hand file by path (its model inside its folder unless
+    ``allow_outside``)."""
     from t2r_toolkit.hands.spec import load_hand_spec
 
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.is_file():
-        return load_hand_spec(path)
+        return load_hand_spec(path, allow_outside=allow_outside)
     return get_plugins().hands.get(name_or_path)
 
 
@@ -41,13 +45,22 @@ def list_hands(as_json: bool = typer.Option(False, "--json", help="Print JSON.")
 
 
 @app.command("show")
-def show(name: str = typer.Argument(..., help="Hand name, alias or path to a hand file.")) -> None:
+def show(
+    name: str = typer.Argument(..., help="Hand name, alias or path to a hand file."),
+    allow_outside: bool = typer.Option(False, "--allow-outside", help=ALLOW_OUTSIDE_HELP),
+    view: bool = typer.Option(False, "--view", help="Open the hand in the viewer: frames, keypoint "
+                              "correspondences, tactile regions."),
+    screenshot: Path | None = typer.Option(None, "--screenshot", help="With --view: save the view as a PNG (headless "
+                                           "Chromium) and exit."),
+    host: str = typer.Option("127.0.0.1", "--host", help="Viewer address; loopback unless you mean to share it."),
+    port: int = typer.Option(8080, "--port", help="Viewer port (0: a free one)."),
+) -> None:
     """Joints with limits, the keypoint map, tactile regions with their geoms and human pairs."""
     import numpy as np
 
     from t2r_toolkit.hands.model import build_hand
 
-    spec = get_hand_spec(name)
+    spec = get_hand_spec(name, allow_outside=allow_outside)
     hand = build_hand(spec)
     typer.echo(f"{spec.name} ({spec.side} hand, {spec.dof} DoF) from {spec.file}")
     if spec.description:
@@ -66,25 +79,59 @@ def show(name: str = typer.Argument(..., help="Hand name, alias or path to a han
     typer.echo("\ntactile regions:")
     typer.echo(table(["REGION", "HUMAN", "SENSOR", "GEOMS"],
                      [(r, c.human, c.sensor or "-", " ".join(c.geoms)) for r, c in spec.tactile_regions.items()]))
+    if view or screenshot is not None:
+        _view(hand, screenshot, host, port)
+
+
+def _view(hand, screenshot: Path | None, host: str, port: int) -> None:
+    import time
+
+    from t2r_toolkit.cli.hand_view import build_scene
+    from t2r_toolkit.cli.hand_view import screenshot as take_screenshot
+    from t2r_toolkit.viewer import serve
+
+    server = serve(host, 0 if screenshot is not None else port)
+    try:
+        target, eye = build_scene(server, hand)
+        if screenshot is not None:
+            take_screenshot(server, target, eye, screenshot)
+            typer.echo(f"wrote {screenshot}")
+            return
+        typer.echo(f"viewer: http://{host}:{server.get_port()} (Ctrl-C to quit)")
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
 
 
 @app.command("check")
-def check(name_or_path: str = typer.Argument(..., help="Hand name, alias or path to a hand file.")) -> None:
-    """Compile the hand, resolve every name, check its kinematics. Exit 0 when sound, 2 otherwise."""
+def check(
+    name_or_path: str = typer.Argument(..., help="Hand name, alias or path to a hand file."),
+    allow_outside: bool = typer.Option(False, "--allow-outside", help=ALLOW_OUTSIDE_HELP),
+) -> None:
+    """Compile the hand, resolve every name, check its kinematics against Pinocchio's and what every stage
+    needs (tactile regions, collision geometry, fingertips). Exit 0 when usable (warnings on stderr), 2 otherwise."""
     from t2r_toolkit.hands.check import check_hand
 
     try:
-        spec = get_hand_spec(name_or_path)
+        spec = get_hand_spec(name_or_path, allow_outside=allow_outside)
     except ConfigErrors as exc:
         _report(exc.errors)
     except ConfigError as exc:
         _report([exc])
-    result = check_hand(spec)  # build warnings (dropped meshes, ...) go to the log
+    result = check_hand(spec)
+    for warning in dict.fromkeys(result.warnings):
+        typer.echo(f"warning: {warning}", err=True)
     if not result.ok:
         _report(result.problems)
     facts = result.facts
+    cross = facts["crosscheck"]
+    fk = (f"FK = Pinocchio's within {cross['max_error_m'] * 1e3:.3f} mm at {cross['frames']} frames"
+          if cross["frames"] else "FK not cross-checked")
     typer.echo(f"{spec.name}: ok ({facts['dof']} DoF, {len(facts['regions'])} tactile regions, "
-               f"{facts['bodies']} bodies, {facts['geoms']} geoms)")
+               f"{facts['bodies']} bodies, {facts['geoms']} geoms; {fk})")
 
 
 def _report(problems: list[ConfigError]) -> None:
@@ -101,7 +148,8 @@ def new(
     side: str = typer.Option("", "--side", help="right or left (default: guessed from the name)."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing folder."),
 ) -> None:
-    """Scaffold a hand plugin package from a URDF; then `pip install OUT` and `t2r hands check NAME`."""
+    """Scaffold a hand plugin package from a URDF: fingers, thumb, fingertips, mount, scale, collision boxes and
+    tactile regions derived from the model; then `pip install ./OUT` and `t2r hands check NAME`."""
     from t2r_toolkit.hands.scaffold import scaffold_hand
 
     if not urdf.is_file():
@@ -109,7 +157,10 @@ def new(
     result = scaffold_hand(name, urdf, out, side=side or None, force=force)
     for warning in result.warnings:
         typer.echo(f"warning: {warning}", err=True)
-    typer.echo(f"wrote {result.package_dir} ({len(result.joints)} actuated joints, "
-               f"{len(result.mimic)} mimic joints, {len(result.tips)} fingertip frames)")
-    typer.echo(f"next: fill the tactile regions in {result.hand_file}, then:\n"
-               f"  pip install {out}\n  t2r hands check {name}")
+    typer.echo(f"wrote {result.package_dir} ({len(result.joints)} actuated joints, {len(result.mimic)} mimic joints, "
+               f"{len(result.tips)} fingertips, {len(result.regions)} tactile regions)")
+    typer.echo("derived from the model (see the hand file's header):")
+    for note in result.notes:
+        typer.echo(f"  {note}")
+    typer.echo(f"next: look at it with `t2r hands show {result.hand_file} --view`, then:\n"
+               f"  {result.install_command}\n  t2r hands check {name}")
