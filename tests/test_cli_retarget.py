@@ -142,3 +142,30 @@ def test_long_inputs_show_a_rich_progress_bar_on_a_terminal(tmp_path):
     np.save(tmp_path / "kp.npy", _sequence(40))
     short = t2r(*args, env={"TTY_COMPATIBLE": "0"})
     assert short.code == 0 and "frames (" not in short.err
+
+
+def test_a_registered_retargeter_on_a_demo_matches_the_offline_runner(tmp_path):
+    """``--retargeter NAME`` runs the registry's retargeter as `t2r eval` does (here the object-aware one, which needs
+    the task's object); the kinematic reference's IK options do not go with it."""
+    from t2r_toolkit.demo.prepare import prepare
+    from t2r_toolkit.plugins import get_plugins
+    from t2r_toolkit.retarget.offline import run_retargeter
+    from t2r_toolkit.retarget.registry import build_retargeter
+    from t2r_toolkit.sim.objects import scene_builder, task_object_geometry
+    from t2r_toolkit.synth import synthesize
+
+    demo = tmp_path / "pick.mcap"
+    synthesize("pick", object="cube", style="pinch", seed=2, path=demo)
+    result = t2r("retarget", str(demo), "--hand", "leap", "--retargeter", "kinematic:contact",
+                 "--out", str(tmp_path / "q.npz"))
+    assert result.code == 0, result.err
+    assert result.out.strip().startswith("pick.mcap -> ") and "(leap_right, kinematic:contact, q " in result.out
+    prepared = prepare(demo, 30.0, touch=False)
+    geometry = task_object_geometry(scene_builder(prepared.meta), prepared.meta.object)
+    spec = get_plugins().hands.get("leap")
+    expected = run_retargeter(build_retargeter("kinematic:contact", spec, geometry=geometry), prepared)
+    with np.load(tmp_path / "q.npz") as z:
+        np.testing.assert_array_equal(z["q"], expected.q)
+    bad = t2r("retarget", str(demo), "--hand", "leap", "--retargeter", "kinematic:contact", "--scale", "1.3",
+              "--out", str(tmp_path / "q2.npz"))
+    assert bad.code == 2 and bad.err.count("\n") == 1 and "for the kinematic reference alone" in bad.err

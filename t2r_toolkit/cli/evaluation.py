@@ -29,6 +29,9 @@ def eval_command(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
     out: Annotated[Path | None, typer.Option("--out", help="Folder for metrics.json (and plots).")] = None,
     plot: Annotated[bool, typer.Option("--plot", help="Write a contact-timeline PNG per demonstration.")] = False,
+    replay: Annotated[list[Path] | None, typer.Option(
+        "--replay", help="The replay recording of a DEMO on the real robot (`t2r replay`), one per DEMO in order: "
+                         "scores the robot's measured touch against the human's and the reconstruction.")] = None,
 ) -> None:
     """Retarget, reconstruct the robot's contacts and score them: preference alignment (vs the human's touch),
     tactile fidelity (vs a real robot's, when recorded), completion and object error (free mode)."""
@@ -43,14 +46,21 @@ def eval_command(
     if plot and out is None:
         raise T2RError("--plot needs --out DIR to write the PNGs into")
     spec = get_plugins().hands.get(hand)
-    for path in demos:
+    for path in [*demos, *(replay or [])]:
         if not path.is_file():
             raise T2RError(f"{path}: no such demonstration file")
+    if replay and len(replay) != len(demos):
+        raise T2RError(f"--replay: {len(replay)} replay recordings for {len(demos)} demonstrations; give one per DEMO")
+    inputs = list(demos)
+    if replay:  # the demonstration with the robot's streams of its replay added
+        from t2r_toolkit.robot.recording import with_replay
+
+        inputs = [with_replay(d, r) for d, r in zip(demos, replay)]
     results = []
     with stdout_to_stderr(), Progress(unit="frames") as progress:  # stdout is for the result alone
-        for i, path in enumerate(demos, 1):
+        for i, (path, demo) in enumerate(zip(demos, inputs), 1):
             task = progress.task(f"[{i}/{len(demos)}] {path.name}")
-            results.append(evaluate_demo(path, spec, retargeter=retargeter, mode=mode, rate_hz=rate,
+            results.append(evaluate_demo(demo, spec, retargeter=retargeter, mode=mode, rate_hz=rate,
                                          threshold=threshold, progress=task.update))
         rows = summary_rows(results)
         if out is not None:
@@ -77,6 +87,11 @@ def eval_command(
         typer.echo(table(["DEMO", "F1 %", "ONSET ms", "FPR %"],
                          [(r["demo"], _fmt(r["fidelity"]["f1_pct"]), _fmt(r["fidelity"]["onset_ms"], 0),
                            _fmt(r["fidelity"]["fpr_pct"])) for r in fidelity], right=(1, 2, 3)))
+        typer.echo("\nThe real robot's touch vs the human's")
+        typer.echo(table(["DEMO", "F1 %", "ONSET ms", "FPR %", "PREC %", "REC %"],
+                         [(r["demo"], _fmt(r["real_vs_human"]["f1_pct"]), _fmt(r["real_vs_human"]["onset_ms"], 0),
+                           _fmt(r["real_vs_human"]["fpr_pct"]), _fmt(r["real_vs_human"]["precision_pct"]),
+                           _fmt(r["real_vs_human"]["recall_pct"])) for r in fidelity], right=(1, 2, 3, 4, 5)))
     last = rows[-1]
     typer.echo(f"\nretarget {last['retarget_ms']:.2f} ms/frame, reconstruct {last['reconstruct_ms']:.2f} ms/frame "
                f"(medians)")

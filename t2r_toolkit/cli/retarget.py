@@ -76,6 +76,10 @@ def retarget(
     tip_offset: Annotated[str, typer.Option("--tip-offset", help="origin (the declared frames) or surface.")] = "origin",
     tips_only: Annotated[bool, typer.Option("--tips-only", help="Use only the hand file's fingertip "
                                             "correspondences.")] = False,
+    retargeter: Annotated[str | None, typer.Option(
+        "--retargeter", help="Run a registered retargeter on DEMO instead (kinematic:contact, teacher:RUN, a "
+                             "plugin's), as t2r eval does; the IK options above are the kinematic reference's "
+                             "own.")] = None,
 ) -> None:
     """Retarget human hand motion to a robot hand (mink IK with collision avoidance); bad input is held or rejected."""
     import numpy as np
@@ -91,6 +95,16 @@ def retarget(
         raise T2RError(f"--unit must be one of {', '.join(UNITS)}, got {unit!r}")
     check_out(out)
     spec = get_hand_spec(hand)
+    if retargeter is not None:
+        ik_options = (scale is not None, fixed_wrist, no_collision, no_pinch, lowpass is not None,
+                      tip_offset != "origin", tips_only)
+        if demo is None or any(ik_options):
+            raise T2RError("--retargeter runs a registered retargeter on a DEMO as registered; the IK options "
+                           "(--scale, --fixed-wrist, ...) and --keypoints are for the kinematic reference alone")
+        if not demo.is_file():
+            raise T2RError(f"{demo}: no such file")
+        _registered(demo, spec, retargeter, out, rate)
+        return
     options = RetargetOptions(scale=scale, wrist="fixed" if fixed_wrist else "free", collision=not no_collision,
                               pinch=not no_pinch, lowpass_cutoff_hz=lowpass, tip_offset=tip_offset,
                               keypoints="tips" if tips_only else "all")
@@ -130,3 +144,26 @@ def retarget(
             typer.echo(f"  {reason}", err=True)
     shape = "x".join(str(d) for d in result.q.shape)
     typer.echo(f"{source} -> {out} ({spec.name}, q {shape})")
+
+
+def _registered(demo: Path, spec, name: str, out: Path, rate: float) -> None:
+    """``t2r retarget DEMO --retargeter NAME``: the registered retargeter over the prepared demonstration."""
+    import numpy as np
+
+    from t2r_toolkit.cli.progress import Progress
+    from t2r_toolkit.demo.prepare import prepare
+    from t2r_toolkit.retarget.offline import run_retargeter
+    from t2r_toolkit.retarget.registry import build_retargeter, retargeter_needs
+    from t2r_toolkit.sim.objects import scene_builder, task_object_geometry
+
+    prepared = prepare(demo, rate, touch=retargeter_needs(name).human_touch, purpose=f"for {name}")
+    geometry = None
+    if retargeter_needs(name).object_geometry:
+        geometry = task_object_geometry(scene_builder(prepared.meta), prepared.meta.object or "object")
+    t0 = time.perf_counter()
+    with Progress(f"retarget {demo.name}", unit="frames", min_total=PROGRESS_MIN_FRAMES) as progress:
+        result = run_retargeter(build_retargeter(name, spec, geometry=geometry), prepared, progress=progress.update)
+    result.save(out)
+    typer.echo(f"retarget: {len(result.t)} frames in {time.perf_counter() - t0:.2f} s "
+               f"({np.median(result.ms):.2f} ms/frame median)", err=True)
+    typer.echo(f"{demo.name} -> {out} ({spec.name}, {name}, q {'x'.join(str(d) for d in result.q.shape)})")

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import run_t2r
+from conftest import run_t2r, t2r
 
 from t2r_toolkit.demo.format import DemoWriter
 from t2r_toolkit.demo.reader import read_demo
@@ -85,6 +85,14 @@ def test_a_replay_tracks_the_plan_and_records_on_the_demo_clock(demo_path, leap,
     tips_only = replace(merged, streams={t: s for t, s in merged.streams.items() if t not in fsr})
     with pytest.raises(T2RError, match="the real robot's touch: region 'palm_1' reads fsr:0 but no fsr stream"):
         evaluate_demo(tips_only, leap)
+    # the same from the command line: t2r eval DEMO --replay REPLAY prints both tables
+    result = t2r("eval", str(demo_path), "--hand", "leap", "--replay", str(out))
+    assert result.code == 0, result.err
+    assert "Tactile fidelity: reconstructed vs the real robot's touch" in result.out
+    assert "The real robot's touch vs the human's" in result.out
+    bad = t2r("eval", str(demo_path), "--hand", "leap", "--replay", str(out), "--replay", str(out))
+    assert bad.code == 2 and bad.err.strip() == ("error: --replay: 2 replay recordings for 1 demonstrations; give one "
+                                                 "per DEMO")
 
 
 def test_with_replay_refuses_a_plain_demo(demo_path):
