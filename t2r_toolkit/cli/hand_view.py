@@ -81,7 +81,8 @@ def build_scene(server, hand) -> tuple[np.ndarray, np.ndarray]:
         segments.append([robot[i], human[kp.human]])
     if segments:
         server.scene.add_line_segments("/keypoints/correspondences", points=np.array(segments, np.float32),
-                                       colors=(90, 90, 90), line_width=2.0)
+                                       colors=(90, 90, 90), thickness=2.0,
+                                       thickness_units="screen")
     target = 0.5 * (robot.mean(axis=0) + T_world_wrist[:3, 3]) if len(robot) else T_world_base[:3, 3]
     x, y, z = T_world_wrist[:3, :3].T
     return target, target + 0.22 * x + 0.08 * y + 0.1 * z

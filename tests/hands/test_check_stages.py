@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import shutil
 
-from conftest import LEAP_TOML, run_t2r
+from conftest import LEAP_TOML, t2r
 from t2r_toolkit.hands.check import check_hand
 from t2r_toolkit.hands.spec import load_hand_spec
 
@@ -88,7 +88,7 @@ def test_a_region_geom_that_never_collides_fails(tmp_path):
     (folder / "leap_right.xml").write_text(xml.replace('name="palm_pad_1"', 'name="palm_pad_1" contype="0" '
                                                        'conaffinity="0"', 1))
     shutil.copyfile(LEAP_TOML, folder / "leap_right.toml")
-    result = run_t2r("hands", "check", str(folder / "leap_right.toml"), only_builtins=True)
+    result = t2r("hands", "check", str(folder / "leap_right.toml"), only_builtins=True)
     assert result.code == 2
     assert result.err.strip().splitlines()[-1] == (
         "leap_right.toml: tactile_regions.palm_1.geoms[0]: geom 'palm_pad_1' takes part in no collision "
@@ -101,7 +101,7 @@ def test_identity_mount_and_unit_scale_warn_but_pass(tmp_path):
                              '0.04"/></geometry></collision></link>'))
     text = TOML.format(regions=REGIONS).replace("mount = { pos = [0.0, 0.0, 0.05], rpy = [0.0, 0.0, 0.3] }\n", "")
     (tmp_path / "two.toml").write_text(text.replace("scale = 1.2", "scale = 1.0"))
-    result = run_t2r("hands", "check", str(tmp_path / "two.toml"), only_builtins=True)
+    result = t2r("hands", "check", str(tmp_path / "two.toml"), only_builtins=True)
     assert result.code == 0, result.err
     assert "warning: base.mount is the identity" in result.err
     assert "warning: retarget.scale is 1.0" in result.err

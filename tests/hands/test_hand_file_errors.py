@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import LEAP_TOML, run_t2r
+from conftest import LEAP_TOML, run_t2r, t2r
 from t2r_toolkit.errors import ConfigError, T2RError
 from t2r_toolkit.hands.check import check_hand
 from t2r_toolkit.hands.model import build_hand
@@ -52,11 +52,12 @@ def test_every_number_is_finite_and_in_range(tmp_path, replace, field, words):
 def test_infinite_scale_is_one_line_exit_2_not_a_crash(tmp_path):
     """`scale = inf` crashed MuJoCo (SIGSEGV) in `t2r retarget`; `--scale inf` did too."""
     bad = leap_copy(tmp_path / "hand", NUMBERS[0][0])
-    checked = run_t2r("hands", "check", str(bad), only_builtins=True)
+    checked = t2r("hands", "check", str(bad), only_builtins=True)
     assert checked.code == 2
     assert checked.err.strip().splitlines() == ["leap_right.toml: retarget.scale: Input should be a finite number"]
     keypoints = tmp_path / "kp.npy"
     np.save(keypoints, np.zeros((2, 21, 3)))
+    # a real process: the failure this guards against was a segmentation fault
     retarget = run_t2r("retarget", "--hand", "leap", "--keypoints", str(keypoints), "--scale", "inf",
                        "--out", str(tmp_path / "q.npy"), only_builtins=True)
     assert retarget.code == 2, retarget.err
@@ -119,9 +120,9 @@ def test_model_outside_the_hand_folder_needs_allow_outside(tmp_path):
     with pytest.raises(ConfigError):
         load_hand_spec(hand)
     assert build_hand(load_hand_spec(hand, allow_outside=True)).dof == 16
-    cli = run_t2r("hands", "check", str(hand), only_builtins=True)
+    cli = t2r("hands", "check", str(hand), only_builtins=True)
     assert cli.code == 2 and "--allow-outside" in cli.err
-    assert run_t2r("hands", "check", "--allow-outside", str(hand), only_builtins=True).code == 0
+    assert t2r("hands", "check", "--allow-outside", str(hand), only_builtins=True).code == 0
 
 
 def test_mjcf_include_of_an_absolute_path_needs_allow_outside(tmp_path):

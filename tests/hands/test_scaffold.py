@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from conftest import run_t2r
+from conftest import run_t2r, t2r
 
 
 def package_urdf(package: str, relative: str) -> Path:
@@ -309,7 +309,7 @@ def test_collect_keeps_an_episode_with_every_scaffolded_hand(scaffolded, tmp_pat
 
 def test_hands_new_prints_a_local_install_command_and_the_guesses(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    result = run_t2r("hands", "new", "inspire_right", "--urdf", str(dexi_urdf(HANDS["inspire_right"][0])),
+    result = t2r("hands", "new", "inspire_right", "--urdf", str(dexi_urdf(HANDS["inspire_right"][0])),
                      "--out", "plugins/inspire")
     assert result.code == 0, result.err
     assert "  pip install ./plugins/inspire\n" in result.out and "pip install t2r-" not in result.out
@@ -318,9 +318,9 @@ def test_hands_new_prints_a_local_install_command_and_the_guesses(tmp_path, monk
 
 
 def test_hands_new_refuses_bad_input(tmp_path):
-    missing = run_t2r("hands", "new", "x_right", "--urdf", str(tmp_path / "nope.urdf"), "--out", str(tmp_path / "o"))
+    missing = t2r("hands", "new", "x_right", "--urdf", str(tmp_path / "nope.urdf"), "--out", str(tmp_path / "o"))
     assert missing.code == 2 and missing.err.strip() == f"error: --urdf: no such file: {tmp_path / 'nope.urdf'}"
-    bad_name = run_t2r("hands", "new", "Bad-Name", "--urdf", str(dexi_urdf("inspire_hand/inspire_hand_right.urdf")),
+    bad_name = t2r("hands", "new", "Bad-Name", "--urdf", str(dexi_urdf("inspire_hand/inspire_hand_right.urdf")),
                        "--out", str(tmp_path / "o"))
     assert bad_name.code == 2 and "lower_snake_case" in bad_name.err
 
