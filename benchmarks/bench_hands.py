@@ -52,21 +52,9 @@ TIPS = (4, 8, 12, 16, 20)
 
 
 def human_keypoints(seed: int, frames: int, side: str = "right") -> np.ndarray:
-    from t2r_toolkit.synth.human.hand import build_human_hand
-    from t2r_toolkit.synth.human.params import HumanHandParams
+    from t2r_toolkit.synth.human.hand import random_motion
 
-    model, hand = build_human_hand(HumanHandParams.from_seed(seed), side=side)
-    data = mujoco.MjData(model)
-    rng = np.random.default_rng(seed)
-    key = [hand.coupled(rng.uniform(hand.lower, hand.upper)) for _ in range(frames // 30 + 2)]
-    out = []
-    for k in range(frames):
-        i, a = divmod(k, 30)
-        w = 0.5 - 0.5 * np.cos(np.pi * a / 30)
-        hand.set_q(data, hand.clip((1 - w) * key[i] + w * key[i + 1]))
-        mujoco.mj_kinematics(model, data)
-        out.append(hand.keypoints_operator(data))
-    return np.array(out)
+    return random_motion(seed, frames, side=side)
 
 
 def reachable_error_mm(spec, seed: int = 0) -> dict:

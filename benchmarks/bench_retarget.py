@@ -220,21 +220,9 @@ def reachable_sequences(leap: Leap, seed: int, n_seq: int = 3, poses: int = 8, p
 
 def human_sequence(seed: int, frames: int = 600, rate: float = 30.0) -> np.ndarray:
     """(T, 21, 3) operator-frame keypoints of the toolkit's human hand model moving smoothly through random poses."""
-    from t2r_toolkit.synth.human.hand import build_human_hand
-    from t2r_toolkit.synth.human.params import HumanHandParams
+    from t2r_toolkit.synth.human.hand import random_motion
 
-    model, hand = build_human_hand(HumanHandParams.from_seed(seed))
-    data = mujoco.MjData(model)
-    rng = np.random.default_rng(seed)
-    key = [hand.coupled(rng.uniform(hand.lower, hand.upper)) for _ in range(frames // 30 + 2)]
-    out = []
-    for k in range(frames):
-        i, a = divmod(k, 30)
-        w = 0.5 - 0.5 * np.cos(np.pi * a / 30)
-        hand.set_q(data, hand.clip((1 - w) * key[i] + w * key[i + 1]))
-        mujoco.mj_kinematics(model, data)
-        out.append(hand.keypoints_operator(data))
-    return np.array(out)
+    return random_motion(seed, frames)
 
 
 def robot_inputs(leap: Leap, ours: Ours, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

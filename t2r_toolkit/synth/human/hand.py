@@ -309,3 +309,23 @@ def build_human_hand(params: HumanHandParams | None = None, *, side: Side = "rig
     hand = attach_human_hand(scene, params, side=side, prefix=prefix, pos=pos, quat=quat)
     model = scene.compile()
     return model, hand.bind(model)
+
+
+def random_motion(seed: int, frames: int, *, side: str = "right", frames_per_pose: int = 30) -> np.ndarray:
+    """(frames, 21, 3) [m] operator-frame keypoints of a seeded human hand moving smoothly (cosine blends of
+    ``frames_per_pose`` frames) through random joint configurations: human-like input for retargeting tests and
+    benchmarks."""
+    from t2r_toolkit.synth.human.params import HumanHandParams
+
+    model, hand = build_human_hand(HumanHandParams.from_seed(seed), side=side)
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(seed)
+    key = [hand.coupled(rng.uniform(hand.lower, hand.upper)) for _ in range(frames // frames_per_pose + 2)]
+    out = []
+    for k in range(frames):
+        i, a = divmod(k, frames_per_pose)
+        w = 0.5 - 0.5 * np.cos(np.pi * a / frames_per_pose)
+        hand.set_q(data, hand.clip((1 - w) * key[i] + w * key[i + 1]))
+        mujoco.mj_kinematics(model, data)
+        out.append(hand.keypoints_operator(data))
+    return np.array(out)
