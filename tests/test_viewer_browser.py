@@ -129,8 +129,10 @@ def test_canvas_renders_and_a_region_colour_change_shows(tmp_path):
     assert idle.shape == (240, 320, 3) and idle.std() > 10
     centre_idle, centre_extra = idle[80:160, 100:220], extra[80:160, 100:220]
     assert colour_share(centre_idle, IDLE) > 0.05, "the idle thumb pad is not in view"
-    assert colour_share(centre_idle, EXTRA) < 0.01
-    assert colour_share(centre_extra, EXTRA) > 0.05, "the pad did not turn red in the browser"
+    # the scene itself has a few red-hued pixels near the pad (0.0-1.3 % measured): the pad's change is what counts
+    assert colour_share(centre_idle, EXTRA) < 0.03
+    assert colour_share(centre_extra, EXTRA) > colour_share(centre_idle, EXTRA) + 0.04, \
+        "the pad did not turn red in the browser"
     assert colour_share(centre_extra, EXTRA) > colour_share(centre_extra, IDLE)
 
 
