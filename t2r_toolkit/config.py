@@ -24,6 +24,16 @@ class StrictModel(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+def unique(values: list, what: str) -> list:
+    """``values`` unchanged, or a ValueError naming the first one listed twice (``what``: "joint", "motor id")."""
+    seen = set()
+    for value in values:
+        if value in seen:
+            raise ValueError(f"{what} {value!r} is listed twice")
+        seen.add(value)
+    return values
+
+
 def read_toml(path: Path | str, what: str) -> dict:
     """The parsed TOML table of ``path``; ``what`` names the kind of file in errors ("hand file")."""
     path = Path(str(path))

@@ -19,7 +19,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from t2r_toolkit.config import StrictModel
+from t2r_toolkit.config import StrictModel, unique
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
@@ -103,12 +103,7 @@ class RobotConfig(StrictModel):
     @field_validator("ids")
     @classmethod
     def _unique_ids(cls, ids: list[int]) -> list[int]:
-        seen = set()
-        for i in ids:
-            if i in seen:
-                raise ValueError(f"motor id {i} is listed twice")
-            seen.add(i)
-        return ids
+        return unique(ids, "motor id")
 
     @model_validator(mode="after")
     def _per_joint_lengths(self) -> RobotConfig:

@@ -13,7 +13,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, PrivateAttr, field_validator, model_validator
 
-from t2r_toolkit.config import StrictModel, read_toml, validate
+from t2r_toolkit.config import StrictModel, read_toml, unique, validate
 from t2r_toolkit.errors import ConfigError
 from t2r_toolkit.hands.robot_section import RobotConfig
 
@@ -199,12 +199,7 @@ class HandSpec(StrictModel):
     @field_validator("joints")
     @classmethod
     def _unique_joints(cls, joints: list[str]) -> list[str]:
-        seen = set()
-        for name in joints:
-            if name in seen:
-                raise ValueError(f"joint {name!r} is listed twice")
-            seen.add(name)
-        return joints
+        return unique(joints, "joint")
 
     @property
     def file(self) -> Path:
