@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from t2r_toolkit.robot import protocol as p
-from t2r_toolkit.sensors.base import Emulator, open_pty
+from t2r_toolkit.sensors.base import Emulator
 
 if TYPE_CHECKING:
     from t2r_toolkit.hands.spec import HandSpec
@@ -232,9 +232,7 @@ class DynamixelBusEmulator(Emulator):
 
     # -- running -----------------------------------------------------------------------------------------
     def start(self) -> str:
-        master, slave, path = open_pty()
-        os.set_blocking(master, False)
-        self._fds, self.address = (master, slave), path
+        path = self._open_pty()
         self._t = self._t0 = time.monotonic()
         if self._log_path is not None:
             self._log_file = open(self._log_path, "a")  # noqa: SIM115 - closed in stop()
@@ -243,10 +241,7 @@ class DynamixelBusEmulator(Emulator):
 
     def stop(self) -> None:
         self._stop_thread()
-        if self._fds is not None:
-            for fd in self._fds:
-                os.close(fd)
-            self._fds = None
+        self._close_pty()
         if self._log_file is not None:
             self._log_file.close()
             self._log_file = None

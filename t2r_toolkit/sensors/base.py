@@ -281,6 +281,23 @@ class Emulator(ABC):
             self._thread.join(timeout=timeout)
             self._thread = None
 
+    def _open_pty(self) -> str:
+        """A pseudo-terminal for a serial device: ``self._fds`` (master, non-blocking; slave), ``self.address``."""
+        import os
+
+        master, slave, path = open_pty()
+        os.set_blocking(master, False)
+        self._fds, self.address = (master, slave), path
+        return path
+
+    def _close_pty(self) -> None:
+        import os
+
+        if getattr(self, "_fds", None) is not None:
+            for fd in self._fds:
+                os.close(fd)
+            self._fds = None
+
     def wait(self, timeout: float | None = 10.0) -> bool:
         """Block until a ``frames=N`` emulator has sent everything, or ``timeout`` [s]; True when done."""
         if self._thread is not None:

@@ -23,7 +23,7 @@ from abc import abstractmethod
 from collections import deque
 from typing import Any, ClassVar
 
-from t2r_toolkit.sensors.base import DeviceGone, Driver, Emulator, SensorError, open_pty, split_query
+from t2r_toolkit.sensors.base import DeviceGone, Driver, Emulator, SensorError, split_query
 from t2r_toolkit.types import Frame
 
 log = logging.getLogger(__name__)
@@ -166,9 +166,7 @@ class PtyEmulator(Emulator):
         """The bytes the device sends for sample k, faults included; appends k to ``sent`` if it is intact."""
 
     def start(self) -> str:
-        master, slave, path = open_pty()
-        os.set_blocking(master, False)
-        self._fds, self.address = (master, slave), path
+        path = self._open_pty()
         self._done.clear()
         self._start_thread(self._run)
         return path
@@ -179,10 +177,7 @@ class PtyEmulator(Emulator):
 
     def stop(self) -> None:
         self._stop_thread()
-        if self._fds is not None:
-            for fd in self._fds:
-                os.close(fd)
-            self._fds = None
+        self._close_pty()
 
     def _run(self) -> None:
         period = 1.0 / self.rate if self.rate > 0 else 0.0
