@@ -12,7 +12,7 @@ from t2r_toolkit import __version__
 
 
 @pytest.mark.parametrize(("args", "line"), [
-    (["bogus"], ("error: t2r: no such command 'bogus'; commands: collect, demo, eval, export, hands, plugins, "
+    (["bogus"], ("error: t2r: no such command 'bogus'; commands: collect, demo, distill, eval, export, hands, plugins, "
                  "replay, retarget, robots, sensors, tasks, teach (see 't2r --help')")),
     (["colect"], "error: t2r: no such command 'colect'; did you mean 'collect'? (see 't2r --help')"),
     (["hands", "lst"], "error: t2r hands: no such command 'lst'; did you mean 'list'? (see 't2r hands --help')"),

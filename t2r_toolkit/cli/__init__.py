@@ -50,6 +50,7 @@ def build_app() -> typer.Typer:
     from t2r_toolkit.cli import (
         collect,
         demo,
+        distill,
         evaluation,
         export,
         hands,
@@ -73,6 +74,7 @@ def build_app() -> typer.Typer:
     app.command("eval")(evaluation.eval_command)
     app.command("collect")(collect.collect)
     app.command("teach")(teach.teach)
+    app.command("distill")(distill.distill)
     robots.mount(app)
     app.add_typer(export.app, name="export")
     get_plugins().add_commands(app)

@@ -319,6 +319,11 @@ class KinematicReference(LevenbergMarquardt):
         self._q_base_prev: np.ndarray | None = None
         self._targets = self.keypoint_positions()
 
+    def base_pose_of(self, q_base: np.ndarray) -> np.ndarray:
+        """(7,) the world pose of the base body [x y z qw qx qy qz] at floating-base joints ``q_base`` (6,), the
+        hand joints aside (what `step` reports as ``base_pose`` for its ``q_base``)."""
+        return matrix_to_pose(root_pose_from_base_joints(np.asarray(q_base, float), self.T_root0) @ self.T_root_base)
+
     def cold_start(self) -> None:
         """Solve the next frame as a cold start (several seeds, the current pose first)."""
         self._cold = True

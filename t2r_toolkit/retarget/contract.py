@@ -194,6 +194,8 @@ class RetargeterType:
     """One line for ``--help`` and ``t2r plugins``."""
     argument: str | None = None
     """The name of the argument after ``NAME:`` (``RUN`` for ``teacher:RUN``), None when it takes none."""
+    argument_optional: bool = False
+    """``NAME`` alone is valid too (``student``: the shipped one; ``student:RUN``: a run's)."""
     needs_for: Callable[[str | None], Needs] | None = None
     """The needs of one argument (a run folder's own), when they depend on it; else `needs`."""
 

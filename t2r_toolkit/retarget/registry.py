@@ -39,7 +39,10 @@ def retargeter_names(*, causal: bool = False) -> list[str]:
             continue
         if causal and kind.needs.future:
             continue
-        out.append(f"{entry.name}:{kind.argument}" if kind.argument else entry.name)
+        if kind.argument_optional or not kind.argument:
+            out.append(entry.name)
+        if kind.argument:
+            out.append(f"{entry.name}:{kind.argument}")
     return out
 
 
@@ -54,7 +57,7 @@ def retargeter_type(name: str) -> tuple[RetargeterType, str | None]:
     if not isinstance(kind, RetargeterType):
         raise RetargeterError(f"retargeter {base!r} (plugin {entry.plugin!r}) is registered as a "
                               f"{type(kind).__name__}: register a t2r_toolkit.retarget.contract.RetargeterType")
-    if kind.argument and argument is None:
+    if kind.argument and argument is None and not kind.argument_optional:
         raise RetargeterError(f"retargeter {base!r} takes an argument: {base}:{kind.argument}")
     if not kind.argument and argument is not None:
         raise RetargeterError(f"retargeter {base!r} takes no argument, got {name!r}; known: "
