@@ -195,3 +195,14 @@ def test_bad_teachers_and_objects_are_one_line_errors(student, fleet, tmp_path):
     r = t2r("eval", str(fleet / "demos" / "test" / "pick_cube_3.mcap"), "--hand", "leap", "--retargeter",
             f"student:{tmp_path / 'nothing'}")
     assert r.code == 2 and "no student" in r.err and len(r.err.strip().splitlines()) == 1
+
+
+def test_another_seed_trains_on_the_same_data(student, fleet, tmp_path):
+    run, _ = student
+    out = tmp_path / "seed1"
+    r = t2r("distill", "--hand", "leap", "--teachers", str(fleet / "teachers.json"), "--out", str(out), "--preset",
+            "tiny", "--seed", "1", "--data", str(run / "student_data.npz"))
+    assert r.code == 0, r.err
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["data_from"]["path"] == str(run / "student_data.npz") and manifest["settings"]["seed"] == 1
+    assert (out / "student_data.npz").read_bytes() == (run / "student_data.npz").read_bytes()

@@ -15,3 +15,5 @@ for pair in pick:cube pick:cylinder rotate:cube wipe:eraser drawer:bar; do
   $T2R demo synth --task "$task" --object "$object" --seed "$held" --count 1 --out "$out/held_out"
   $T2R demo synth --task "$task" --object "$object" --seed 7 --count 2 --out "$out/test"
 done
+# a size no teacher trains on (1.33x the cube): distillation's held-out object size (benchmarks/distill_table.py)
+$T2R demo synth --task pick --object large_cube --seed 7 --count 2 --out demos/leap_four_tasks/pick_large_cube/test

@@ -33,6 +33,8 @@ def distill(
     = False,
     pretrain: Annotated[bool, typer.Option("--pretrain", help="Pretrain a new PointNet in the run instead of the "
                                                               "shipped one.")] = False,
+    data: Annotated[Path | None, typer.Option("--data", help="Reuse another run's student_data.npz (the same "
+                                                             "teachers): train more seeds on one dataset.")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --out from its last epoch.")] = False,
 ) -> None:
     """Distil the teachers of one hand into a causal student: teacher rollouts with paired noise, a pretrained
@@ -58,7 +60,7 @@ def distill(
                                                     f"(best epoch {report.best_epoch})")
 
     try:
-        path = run_distill(spec, teachers, out=out, config=config, resume=resume,
+        path = run_distill(spec, teachers, out=out, config=config, resume=resume, data=data,
                            progress=lambda stage, done, total: bars.task(stage).update(done, total),
                            epoch_progress=on_epoch)
     finally:

@@ -20,6 +20,7 @@ import fcntl
 import hashlib
 import json
 import logging
+import shutil
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -39,6 +40,8 @@ from t2r_toolkit.jsonio import dumps
 
 log = logging.getLogger(__name__)
 FORMAT = "t2r.student/v1"
+VALIDATION_WINDOWS = 2048
+"""Windows of the held-out rollouts scored after each epoch (a fixed random subset, the same every epoch)."""
 
 
 class StudentRunError(T2RError):
@@ -75,31 +78,28 @@ def _sha256(path: Path) -> str:
 
 
 class Windows:
-    """Training windows of H frames ending at any frame of any episode (frames before the start repeat frame 0)."""
+    """Training windows of H frames ending at any frame of any episode (frames before the start repeat frame 0),
+    gathered from one concatenation of the episodes."""
 
     def __init__(self, episodes: list[Episode], features: dict[str, torch.Tensor], H: int):
-        self.episodes, self.H = episodes, H
-        self.x = [torch.from_numpy(e.features) for e in episodes]
-        self.y = [torch.from_numpy(e.target) for e in episodes]
-        self.c = [torch.from_numpy(e.contact.astype(np.float32)) for e in episodes]
-        self.g = [features[e.name] for e in episodes]
-        self.ends = np.concatenate([np.stack([np.full(e.frames, i), np.arange(e.frames)], 1)
-                                    for i, e in enumerate(episodes)])
+        self.H = H
+        self.x = torch.from_numpy(np.concatenate([e.features for e in episodes]))
+        self.y = torch.from_numpy(np.concatenate([e.target for e in episodes]))
+        self.c = torch.from_numpy(np.concatenate([e.contact for e in episodes]).astype(np.float32))
+        self.g = torch.stack([features[e.name] for e in episodes])
+        starts = np.cumsum([0] + [e.frames for e in episodes])[:-1]
+        self.episode = np.concatenate([np.full(e.frames, i) for i, e in enumerate(episodes)])
+        self.start = starts[self.episode]
+        """Per row of the concatenation: its episode, and that episode's first row."""
+        self.offsets = np.arange(-H + 1, 1)
 
     def __len__(self) -> int:
-        return len(self.ends)
+        return len(self.episode)
 
     def batch(self, rows: np.ndarray):
-        """(x (B, H, F), y (B, H, A), c (B, H, K), g (B, G), episode index (B,))."""
-        offsets = np.arange(-self.H + 1, 1)
-        xs, ys, cs, gs = [], [], [], []
-        for i, end in self.ends[rows]:
-            idx = torch.from_numpy(np.clip(end + offsets, 0, None))
-            xs.append(self.x[i][idx])
-            ys.append(self.y[i][idx])
-            cs.append(self.c[i][idx])
-            gs.append(self.g[i])
-        return torch.stack(xs), torch.stack(ys), torch.stack(cs), torch.stack(gs)
+        """(x (B, H, F), y (B, H, A), c (B, H, K), g (B, G)) of the windows ending at concatenation rows ``rows``."""
+        idx = torch.from_numpy(np.maximum(rows[:, None] + self.offsets, self.start[rows][:, None]))
+        return self.x[idx], self.y[idx], self.c[idx], self.g[torch.from_numpy(self.episode[rows])]
 
 
 def _statistics(episodes: list[Episode], dof6: int):
@@ -131,8 +131,11 @@ Progress = Callable[[str, int, int], None]
 
 
 def distill(spec: HandSpec, teachers: str | Path, *, out: str | Path, config: StudentConfig, resume: bool = False,
-            progress: Progress | None = None, epoch_progress: Callable[[EpochReport], None] | None = None) -> Path:
-    """Train a student for ``spec`` from the teachers manifest ``teachers`` into ``out``; returns ``student.pt``."""
+            data: str | Path | None = None, progress: Progress | None = None,
+            epoch_progress: Callable[[EpochReport], None] | None = None) -> Path:
+    """Train a student for ``spec`` from the teachers manifest ``teachers`` into ``out``; returns ``student.pt``.
+    ``data``: another run's ``student_data.npz`` of the same teachers, reused instead of rolling them out again
+    (the training-seed repeats of one dataset)."""
     from t2r_toolkit.teacher.fleet import load_teachers
     from t2r_toolkit.teacher.run import code_version, library_versions
 
@@ -159,6 +162,15 @@ def distill(spec: HandSpec, teachers: str | Path, *, out: str | Path, config: St
                         "progress": {"epoch": 0, "best_epoch": None, "best_val": None, "done": False}}
         torch.manual_seed(config.seed)
         data_path = folder / "student_data.npz"
+        if data is not None and not data_path.is_file():
+            given = StudentData.load(data)
+            if given.hand != spec.name or given.joints != tuple(spec.joints):
+                raise StudentRunError(f"{data}: student data for hand {given.hand!r}, not {spec.name!r}")
+            if sorted(given.report) != sorted(e["name"] for e in entries):
+                raise StudentRunError(f"{data}: rolled out from teachers {', '.join(sorted(given.report))}, the "
+                                      f"manifest lists {', '.join(sorted(e['name'] for e in entries))}")
+            shutil.copyfile(data, data_path)
+            manifest["data_from"] = {"path": str(data), "sha256": _sha256(Path(data))}
         if data_path.is_file():
             data = StudentData.load(data_path)
         else:
@@ -219,7 +231,7 @@ def _train(spec: HandSpec, data: StudentData, encoder: PointNetEncoder, config: 
                                                                      "wall_s"))
     t0 = time.perf_counter() - wall0
     H, tcfg = config.model.history, config.train
-    val_rows = np.random.default_rng(0).permutation(len(Windows(val_eps, _keys(encoder, val_eps), H)))[:4096]
+    val_rows = np.random.default_rng(0).permutation(sum(e.frames for e in val_eps))[:VALIDATION_WINDOWS]
     for epoch in range(start, tcfg.max_epochs):
         if bad >= tcfg.patience:
             break
@@ -234,9 +246,10 @@ def _train(spec: HandSpec, data: StudentData, encoder: PointNetEncoder, config: 
             loss.backward()
             nn.utils.clip_grad_norm_(params, tcfg.grad_clip)
             opt.step()
-            total += float(loss)
+            total += float(loss.detach())
             if config.model.finetune_geometry:  # the features follow the encoder
-                windows = Windows(train_eps, _keys(encoder, train_eps, grad=True), H)
+                keys = _keys(encoder, train_eps, grad=True)
+                windows.g = torch.stack([keys[e.name] for e in train_eps])
         val = _validate(net, encoder, val_eps, val_rows, config, K, gen)
         improved = val["loss"] < best_val
         if improved:
@@ -286,7 +299,7 @@ def _validate(net, encoder, episodes, rows, config, K, gen) -> dict:
         losses = _losses(net, windows.batch(chunk), config, regions=K, train=False, gen=gen)
         totals += np.array([float(v) for v in losses]) * len(chunk)
     loss, q, c = totals / len(rows)
-    return {"loss": loss, "q": q, "contact": c}
+    return {"loss": float(loss), "q": float(q), "contact": float(c)}
 
 
 def save_student(path: Path, net: StudentNet, encoder: PointNetEncoder, spec: HandSpec, data: StudentData,

@@ -73,6 +73,8 @@ class ObjectConfig(StrictModel):
 CATALOGUE: dict[str, ObjectConfig] = {
     # Sizes fit the LEAP hand (about 1.5x a human hand); masses are those of light household objects.
     "cube": ObjectConfig(kind="box", dims=(0.06, 0.06, 0.06), mass=0.10, rgba=(0.85, 0.35, 0.2, 1)),
+    # 1.33x the cube: a size the LEAP teachers never train on (distillation's held-out size, docs/distillation.md)
+    "large_cube": ObjectConfig(kind="box", dims=(0.08, 0.08, 0.08), mass=0.15, rgba=(0.85, 0.5, 0.2, 1)),
     "cylinder": ObjectConfig(kind="cylinder", dims=(0.03, 0.10), mass=0.12, rgba=(0.2, 0.55, 0.85, 1)),
     "sphere": ObjectConfig(kind="sphere", dims=(0.035,), mass=0.08, rgba=(0.3, 0.75, 0.35, 1)),
     "capsule": ObjectConfig(kind="capsule", dims=(0.022, 0.14), mass=0.09, lying=True, rgba=(0.8, 0.7, 0.2, 1)),

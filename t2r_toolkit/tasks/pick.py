@@ -43,7 +43,7 @@ STAGES = ("reach", "pick", "move", "place")
 
 
 class PickConfig(ObjectTaskConfig):
-    objects: dict[str, ObjectConfig] = Field(default_factory=lambda: catalogue("cube", "cylinder", "sphere", "mug", "bottle"))
+    objects: dict[str, ObjectConfig] = Field(default_factory=lambda: catalogue("cube", "cylinder", "sphere", "mug", "bottle", "large_cube"))
     object_xy: tuple[float, float] = (0.0, -0.10)
     target_xy: tuple[float, float] = (0.0, 0.12)
     """[m] nominal centre of the target region on the table; 0.22 m from the object, on the operator's left."""

@@ -15,7 +15,7 @@ manifest of the checkpoints it selected (``teachers.json``), which the distillat
     preset = "cpu"
     seed = 0
     out = "runs/leap_pick_cube"
-    # optional: iterations, extra_iterations (train on until T_f = T), reference, no_tactile, no_curriculum
+    # optional: iterations, extra_iterations (train on until T_f = T), reference, no_tactile, no_curriculum, threads
 
     fleet = load_fleet("benchmarks/fleets/leap_four_tasks.toml")
     entries = train_fleet(fleet, progress=...)    # trains, selects, writes teachers.json after every run
@@ -70,6 +70,9 @@ class FleetRun(StrictModel):
     extra_iterations: Annotated[int, Field(ge=0)] | None = None
     """`CurriculumConfig.extra_iterations`: train on until every T_f = T, for at most this many more."""
     reference: Reference | None = None
+    threads: Annotated[int, Field(ge=0)] | None = None
+    """`EnvConfig.threads` (physics threads; 0 = all CPUs): how fast, not what it learns. On a shared 2-core machine
+    1 thread ran 2x faster than 2, whose per-step barrier stalls whenever another process takes a core."""
     no_tactile: bool = False
     no_curriculum: bool = False
 
@@ -89,6 +92,8 @@ class FleetRun(StrictModel):
                      iterations=self.iterations, seed=self.seed, reference=self.reference)
         if self.extra_iterations is not None:
             cfg = cfg.changed(curriculum={"extra_iterations": self.extra_iterations})
+        if self.threads is not None:
+            cfg = cfg.changed(env={"threads": self.threads})
         return cfg
 
 

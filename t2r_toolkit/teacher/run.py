@@ -27,8 +27,8 @@ from t2r_toolkit.teacher.config import TeacherConfig
 from t2r_toolkit.teacher.data import TeacherData
 
 FORMAT = "t2r.teacher/v1"
-RESUMABLE = ("iterations", "curriculum.extra_iterations")
-"""Settings a resumed run may change: only how long it trains."""
+RESUMABLE = ("iterations", "curriculum.extra_iterations", "env.threads")
+"""Settings a resumed run may change: how long it trains, and on how many physics threads (not what it learns)."""
 
 
 class RunError(T2RError):
