@@ -165,7 +165,7 @@ def test_cli_tasks_list_json():
     assert result.code == 0, result.err
     rows = {r["name"]: r for r in json.loads(result.out)}
     assert sorted(rows) == PAPER_TASKS
-    assert rows["pick"]["objects"] == ["cube", "cylinder", "sphere", "mug", "bottle"]
+    assert rows["pick"]["objects"] == ["cube", "cylinder", "sphere", "mug", "bottle", "large_cube"]
     assert rows["wipe"]["objects"] == ["eraser"] and rows["drawer"]["objects"] == ["bar", "knob"]
     assert rows["pick"]["metric"] == "stages reach, pick, move, place, 25% each, in order"
     assert {r["plugin"] for r in rows.values()} == {"builtin.tasks"}
