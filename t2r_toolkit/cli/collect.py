@@ -38,9 +38,12 @@ def collect(
     source: Annotated[list[str] | None, typer.Option(
         "--source", help="Sensor driver URI (repeat to fuse several); default synthetic:pick (the simulated "
                          "demonstrator).")] = None,
-    retargeter: Annotated[str, typer.Option(help="Registered retargeter: kinematic:contact (object-aware: "
-                                                 "fingertips the human holds on the tracked object are put on it) "
-                                                 "or kinematic (the hand motion alone).")] = DEFAULT_RETARGETER,
+    retargeter: Annotated[str | None, typer.Option(help="Registered retargeter: kinematic:contact (object-aware: "
+                                                        "fingertips the human holds on the tracked object are put "
+                                                        "on it), kinematic (the hand motion alone), student (the "
+                                                        "hand's distilled one) or student:RUN; default: the hands' "
+                                                        "student where one ships that beats kinematic:contact on "
+                                                        "held-out demonstrations, else kinematic:contact.")] = None,
     task: Annotated[str | None, typer.Option(help="Task scene; default: the one the sources name.")] = None,
     object_name: Annotated[str | None, typer.Option("--object", help="Object of the task.")] = None,
     seed: Annotated[int | None, typer.Option(help="Scene seed; default: the sources' seed, else 0.")] = None,
@@ -68,6 +71,12 @@ def collect(
         raise T2RError("--wait-for-start needs the viewer's Start button; drop --no-viewer or --wait-for-start")
     # the defaults the help names (--source, --rate) are CollectOptions' own: left out here, not repeated
     given = {"sources": tuple(source) if source else None, "rate_hz": rate}
+    if retargeter is None:
+        from t2r_toolkit.plugins import get_plugins
+        from t2r_toolkit.retarget import default_for
+
+        defaults = {default_for(get_plugins().hands.get(h)) for h in hand or ("leap",)}
+        retargeter = defaults.pop() if len(defaults) == 1 else DEFAULT_RETARGETER  # one retargeter for all hands
     options = CollectOptions(hands=tuple(hand or ("leap",)), retargeter=retargeter, task=task, object=object_name,
                              seed=seed, layout=layout, out=out,
                              episodes=episodes if episodes is not None else (1 if no_viewer else None),

@@ -9,7 +9,6 @@ from typing import Annotated
 import typer
 
 from t2r_toolkit.cli.output import emit_json, stdout_to_stderr, table
-from t2r_toolkit.retarget import DEFAULT as DEFAULT_RETARGETER
 
 
 def _fmt(x, digits: int = 1) -> str:
@@ -19,9 +18,12 @@ def _fmt(x, digits: int = 1) -> str:
 def eval_command(
     demos: Annotated[list[Path], typer.Argument(help="Demonstration files (.mcap).")],
     hand: Annotated[str, typer.Option("--hand", help="Hand name or alias.")] = "leap",
-    retargeter: Annotated[str, typer.Option("--retargeter", help="kinematic:contact (object-aware: tips the "
+    retargeter: Annotated[str | None, typer.Option("--retargeter", help="kinematic:contact (object-aware: tips the "
                                             "human holds on the object are put on it), kinematic (the hand motion "
-                                            "alone), teacher:RUN or a plugin's.")] = DEFAULT_RETARGETER,
+                                            "alone), student (the hand's shipped one), student:RUN, "
+                                            "teacher:RUN or a plugin's; default: the hand's student where one "
+                                            "ships that beats kinematic:contact on held-out demonstrations, else "
+                                            "kinematic:contact.")] = None,
     mode: Annotated[str, typer.Option("--mode", help="tracked (object on its tracked pose) or free (physics).")]
     = "tracked",
     rate: Annotated[float, typer.Option("--rate", min=1.0, help="Evaluation rate [Hz].")] = 30.0,
@@ -46,6 +48,10 @@ def eval_command(
     if plot and out is None:
         raise T2RError("--plot needs --out DIR to write the PNGs into")
     spec = get_plugins().hands.get(hand)
+    if retargeter is None:
+        from t2r_toolkit.retarget import default_for
+
+        retargeter = default_for(spec)
     for path in [*demos, *(replay or [])]:
         if not path.is_file():
             raise T2RError(f"{path}: no such demonstration file")

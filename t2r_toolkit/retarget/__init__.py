@@ -14,3 +14,16 @@ DEFAULT = "kinematic:contact"
 """The retargeter `t2r collect`, `t2r eval`, `t2r replay` and `t2r export` use unless told otherwise: the best measured
 one that ships (object-aware: on the README's synthetic pick, F1 against the human's touch 61 % vs 20 % for
 ``kinematic``, the hand motion alone). A distilled student that beats it on held-out demonstrations replaces it."""
+
+
+def default_for(spec) -> str:
+    """The default retargeter of ``spec``: its shipped student where one ships and its measurement says it beats
+    `DEFAULT` on held-out demonstrations (``t2r_toolkit/distill/shipped/<hand>.json``, ``"default": true``), else
+    `DEFAULT`."""
+    import json
+    from importlib import resources
+
+    side = resources.files("t2r_toolkit.distill") / "shipped" / f"{spec.name}.json"
+    if side.is_file() and json.loads(side.read_text()).get("default") is True:
+        return "student"
+    return DEFAULT

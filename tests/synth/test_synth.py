@@ -162,7 +162,7 @@ def test_a_demonstration_that_never_completes_is_retried_then_refused(tmp_path, 
 def test_bad_names_and_config_fail_clearly(tmp_path):
     with pytest.raises(UnknownNameError, match="no task named 'pik'; registered: drawer, pick, rotate, wipe"):
         synthesize("pik")
-    with pytest.raises(UnknownNameError, match="registered: bottle, cube, cylinder, mug, sphere"):
+    with pytest.raises(UnknownNameError, match="registered: bottle, cube, cylinder, large_cube, mug, sphere"):
         synthesize("pick", object="mugg")
     with pytest.raises(UnknownNameError, match="grasp style for task 'wipe' named 'power'; registered: pinch, tripod"):
         synthesize("wipe", style="power")

@@ -245,8 +245,9 @@ def test_the_shipped_leap_fleet_covers_the_four_tasks():
     assert len({r.object for r in runs if r.task == "pick"}) >= 2
     for r in runs:
         assert r.hand == "leap" and r.preset == "cpu" and r.test is not None
-        assert len({r.demos, r.held_out, r.test}) == 3 and r.config().curriculum.extra_iterations > 0
+        # a fixed budget for every teacher (the manifest records where each curriculum stopped)
+        assert len({r.demos, r.held_out, r.test}) == 3 and r.config().iterations == 150
     script = (root / "benchmarks" / "fleets" / "leap_four_tasks_demos.sh").read_text()
-    for folder, seeds in (("train", "--seed 1 --count 4"), ("held_out", "--seed 5 --count 2"),
-                          ("test", "--seed 7 --count 2")):
+    for folder, seeds in (("train", "--seed 1 --count 4"), ("held_out", "--seed 5 --count 1"),
+                          ("held_out", '--seed "$held" --count 1'), ("test", "--seed 7 --count 2")):
         assert f'{seeds} --out "$out/{folder}"' in script
