@@ -79,6 +79,30 @@ def over_seeds(means: list[dict]) -> dict:
     return out
 
 
+PAPER = {"teachers": (8.64, 73.70), "student": (18.05, 65.46), "no_geometry": (24.43, 51.86),
+         "no_contact_head": (24.03, 52.73)}
+"""The paper's Table V: object error %, F1 %."""
+
+
+def markdown(summary: dict, scope: str) -> str:
+    """The table of one scope (``test`` or ``unseen_size``) as docs/distillation.md shows it."""
+    def cell(v, key):
+        if v is None:
+            return "-"
+        x = v[key]
+        if isinstance(x, dict):
+            return f"{x['mean']:.1f} +- {x['std']:.1f}" if x["std"] is not None else f"{x['mean']:.1f}"
+        return "-" if x is None else f"{x:.1f}"
+
+    lines = ["| method | object error % | F1 % | completion % | retarget ms/frame | paper (err / F1) |",
+             "|---|---|---|---|---|---|"]
+    for name, v in summary[scope].items():
+        paper = PAPER.get(name)
+        lines.append(f"| {name} | {cell(v, 'object_error_pct')} | {cell(v, 'f1_pct')} | {cell(v, 'completion_pct')} "
+                     f"| {cell(v, 'retarget_ms')} | {f'{paper[0]} / {paper[1]}' if paper else '-'} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--teachers", type=Path, default=ROOT / "runs/leap_four_tasks/teachers.json")
@@ -137,7 +161,8 @@ def main() -> None:
            "sets": {k: [Path(f).name for f in v] for k, v in sets.items()},
            "students": {k: [str(p) for p in v] for k, v in students.items()}, "summary": summary, "rows": rows}
     args.results.write_text(dumps(doc, indent=2) + "\n")
-    print(json.dumps(summary, indent=1))
+    for scope in summary:
+        print(f"\n{scope}:\n{markdown(summary, scope)}")
     print(f"-> {args.results}")
 
 
