@@ -80,6 +80,24 @@ class JointsFrame(Frame):
     effort: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class ImageFrame(Frame):
+    """One camera image, compressed (JPEG or PNG) as the camera or its driver delivered it."""
+
+    data: bytes = field(repr=False)
+    """The encoded image."""
+    format: str
+    """``jpeg`` or ``png``."""
+    width: int
+    """[px]"""
+    height: int
+    """[px]"""
+    camera: str = "camera"
+    """The camera's name: its topics are ``/camera/<name>/image`` and ``/camera/<name>/calibration``."""
+    intrinsics: tuple[float, float, float, float] | None = None
+    """``(fx, fy, cx, cy)`` [px] of the undistorted pinhole image (OpenCV convention); None: not calibrated."""
+
+
 @dataclass
 class DriverStats:
     """What a driver counted; shown by ``t2r sensors probe`` and stored with recordings."""

@@ -59,14 +59,54 @@ def lerobot(
         try:
             summary = export_lerobot(demos, spec, out, options, progress=report)
         except TryOSMesa:
-            if "lerobot" not in sys.argv:  # called as a function with other arguments: say what to do instead
-                raise
-            # EGL failed before anything was read or written; OSMesa needs a process that never loaded EGL
-            os.execve(sys.executable, [sys.executable, "-m", "t2r_toolkit", *sys.argv[1:]],
-                      {**os.environ, "MUJOCO_GL": "osmesa"})
+            _again_with_osmesa("lerobot")
     typer.echo(f"{summary.root}: {_count(summary.episodes, 'episode')}, {_count(summary.frames, 'frame')} added "
                f"({_count(summary.total_episodes, 'episode')}, {_count(summary.total_frames, 'frame')} in all) in "
                f"{summary.seconds:.1f} s, {summary.real_time_factor:.1f}x real time")
+
+
+@app.command("foxglove")
+def foxglove(
+    demos: Annotated[list[Path], typer.Argument(help="Demonstration files (.mcap).")],
+    hand: Annotated[str, typer.Option("--hand", help="Hand name or alias (t2r hands list).")],
+    out: Annotated[Path, typer.Option("--out", help="Folder for the companions (DEMO.foxglove.mcap).")],
+    retargeter: Annotated[str, typer.Option("--retargeter", help="Any registered retargeter.")] = "kinematic:contact",
+    fps: Annotated[int, typer.Option("--fps", min=1, help="Frames per second [Hz].")] = 30,
+    video: Annotated[bool, typer.Option("--video/--no-video", help="Render the robot frames.")] = True,
+    width: Annotated[int, typer.Option("--width", min=16, help="Width of the rendered frames [px].")] = 320,
+    mode: Annotated[str, typer.Option("--mode", help="tracked or free (as t2r export lerobot).")] = "tracked",
+) -> None:
+    """Write a companion MCAP per demonstration in Foxglove's schemas: frame transforms of the wrist, keypoints and
+    object, the simulated robot hand's geoms coloured by contact, the human hand, rendered and recorded images."""
+    from t2r_toolkit.errors import T2RError
+    from t2r_toolkit.export.foxglove import FoxgloveOptions, export_foxglove
+    from t2r_toolkit.export.render import TryOSMesa
+    from t2r_toolkit.plugins import get_plugins
+
+    if mode not in ("tracked", "free"):
+        raise T2RError(f"--mode {mode!r}: expected tracked or free")
+    spec = get_plugins().hands.get(hand)
+    options = FoxgloveOptions(retargeter=retargeter, fps=fps, video=video, width=width, mode=mode)
+    for demo in demos:  # every file before the first is read
+        if not demo.is_file():
+            raise T2RError(f"{demo}: no such demonstration file")
+    for number, demo in enumerate(demos, 1):
+        if not sys.stderr.isatty():
+            print(f"[{number}/{len(demos)}] {demo}", file=sys.stderr, flush=True)
+        try:
+            summary = export_foxglove(demo, spec, out, options)
+        except TryOSMesa:
+            _again_with_osmesa("foxglove")
+        topics = ", ".join(f"{topic} {n}" for topic, n in summary.messages.items())
+        typer.echo(f"{summary.path}: {_count(summary.frames, 'frame')} in {summary.seconds:.1f} s ({topics})")
+
+
+def _again_with_osmesa(command: str) -> None:
+    """EGL failed before anything was read or written; OSMesa needs a process that never loaded EGL's libraries.
+    Called while `TryOSMesa` is handled."""
+    if command not in sys.argv:  # called as a function with other arguments: say what to do instead
+        raise  # noqa: PLE0704 - the TryOSMesa being handled
+    os.execve(sys.executable, [sys.executable, "-m", "t2r_toolkit", *sys.argv[1:]], {**os.environ, "MUJOCO_GL": "osmesa"})
 
 
 def _count(n: int, word: str) -> str:

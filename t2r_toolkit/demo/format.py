@@ -38,7 +38,8 @@ import numpy as np
 
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.jsonio import dumps
-from t2r_toolkit.types import ChannelsFrame, Frame, HandMotionFrame, JointsFrame, ObjectPoseFrame, TaxelFrame
+from t2r_toolkit.types import (ChannelsFrame, Frame, HandMotionFrame, ImageFrame, JointsFrame, ObjectPoseFrame,
+                               TaxelFrame)
 
 log = logging.getLogger(__name__)
 
@@ -160,6 +161,8 @@ class DemoWriter:
         # chunk boundaries are ours (whole frames, time-based): the library's size trigger never fires
         self._mcap = Writer(self._file, chunk_size=1 << 62, compression=kind)
         self._channels: dict[str, _Channel] = {}
+        self._schemas: dict[str, int] = {}
+        """Schema name -> id of the schemas in other encodings (one record per schema)."""
         self._topic_of: dict[tuple, str] = {}
         self._lock = threading.Lock()
         self._owner: int | None = None
@@ -325,10 +328,40 @@ class DemoWriter:
         Frames of another ``source`` (or side, sensor type, object id) than the first writer of a
         topic go to ``TOPIC/1``, ``TOPIC/2``, ... so that two gloves never share a channel.
         """
+        if isinstance(frame, ImageFrame):
+            from t2r_toolkit.demo.images import image_messages
+
+            self._run(self._write_encoded, image_messages(frame), frame, {"source": source, "camera": frame.camera})
+            return
         fields = FRAME_FIELDS.get(type(frame))
         if fields is None:
             raise DemoError(f"no topics for frame type {type(frame).__name__}; use write(stream, array, ...)")
         self._run(self._write_frame, frame, fields, source)
+
+    def _write_encoded(self, messages: list, frame: Frame, extra: dict[str, str]) -> None:
+        """Messages in another encoding than `ENCODING` (Foxglove's schemas: `t2r_toolkit.demo.images`)."""
+        t_host = frame.t_host if 0.0 <= frame.t_host < MAX_TIME_S else time.time()
+        t_device = frame.t_device if math.isfinite(frame.t_device) and 0.0 <= frame.t_device < MAX_TIME_S else math.nan
+        host_ns = int(t_host * 1e9)
+        device_ns = int(t_device * 1e9) if math.isfinite(t_device) else host_ns
+        for topic, (name, encoding, data), payload in messages:
+            channel = self._channels.get(topic)
+            if channel is None:
+                schema_id = self._schemas.get(name)
+                if schema_id is None:
+                    schema_id = self._schemas[name] = self._mcap.register_schema(name=name, encoding=encoding,
+                                                                                 data=data)
+                cid = self._mcap.register_channel(topic=topic, message_encoding=encoding, schema_id=schema_id,
+                                                  metadata=extra)
+                channel = self._channels[topic] = _Channel(cid, topic, np.dtype("u1"), (len(payload),))
+            self._mcap.add_message(channel.id, log_time=host_ns, data=payload, publish_time=device_ns,
+                                   sequence=channel.sequence)
+            channel.sequence += 1
+            self.messages += 1
+            self._chunk_bytes += len(payload) + 31
+        if self._chunk_t0 is None:
+            self._chunk_t0 = t_host
+        self._maybe_end_chunk(t_host)
 
     def _write_frame(self, frame: Frame, fields: tuple, source: str) -> None:
         const_name = FRAME_CONSTANT.get(type(frame))

@@ -53,6 +53,41 @@ def best_clock(t_device: np.ndarray, t_host: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
+class EncodedStream:
+    """A channel in another encoding than ``t2r.array/v1`` (Foxglove's protobuf schemas: camera images), its
+    messages kept as stored and decoded on demand (`decode`)."""
+
+    topic: str
+    encoding: str
+    """The channel's message encoding (``protobuf``)."""
+    schema_name: str
+    """``foxglove.CompressedImage``, ..."""
+    schema_data: bytes = field(repr=False)
+    t_host: np.ndarray = field(repr=False)
+    """(N,) float64 [s], MCAP ``log_time``."""
+    t_device: np.ndarray = field(repr=False)
+    """(N,) float64 [s], MCAP ``publish_time``; NaN where it equals ``log_time`` (the device sent no time)."""
+    payloads: tuple[bytes, ...] = field(repr=False)
+    meta: dict[str, str] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.payloads)
+
+    @property
+    def t(self) -> np.ndarray:
+        """(N,) [s] the best clock (`best_clock`)."""
+        return best_clock(self.t_device, self.t_host)
+
+    def decode(self, i: int):
+        """Message ``i`` decoded with the channel's schema (a protobuf message)."""
+        from t2r_toolkit.demo.foxglove import ENCODING, decoder
+
+        if self.encoding != ENCODING:
+            raise DemoError(f"{self.topic}: messages in encoding {self.encoding!r}; only {ENCODING!r} decodes here")
+        return decoder(self.schema_name, self.schema_data)(self.payloads[i])
+
+
+@dataclass(frozen=True, eq=False)
 class Demo:
     """A demonstration in memory: streams by topic, metadata (JSON values) and attachments (bytes)."""
 
@@ -67,6 +102,8 @@ class Demo:
     lost: int | None = 0
     """Messages the file holds but could not be read (in damaged stretches); None when the file does not say how
     many it holds (no footer)."""
+    encoded: dict[str, EncodedStream] = field(default_factory=dict)
+    """Channels in other encodings (camera images in Foxglove's schemas: `t2r_toolkit.demo.images`), by topic."""
 
     def __getitem__(self, topic: str) -> Stream:
         try:

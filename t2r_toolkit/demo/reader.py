@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from t2r_toolkit.demo.format import ENCODING, HEADER, METADATA_RECORD, RAW_KINDS, DemoError
-from t2r_toolkit.demo.model import Demo, Stream, best_clock
+from t2r_toolkit.demo.model import Demo, EncodedStream, Stream, best_clock
 
 log = logging.getLogger(__name__)
 
@@ -26,14 +26,15 @@ def read_demo(path: str | os.PathLike) -> Demo:
     recovered. Not an MCAP file, or a channel whose metadata does not say how to read it -> `DemoError`.
     """
     from mcap.exceptions import InvalidMagic
-    from mcap.records import Attachment, Channel, Message, Metadata, Statistics
+    from mcap.records import Attachment, Channel, Message, Metadata, Schema, Statistics
 
     from t2r_toolkit.demo.scan import MAGIC as MAGIC_BYTES
     from t2r_toolkit.demo.scan import Scan, scan
 
     path = Path(path)
     channels: dict[int, Channel] = {}
-    payloads: dict[int, list[bytes]] = {}
+    schemas: dict[int, Schema] = {}
+    payloads: dict[int, list[Message]] = {}
     meta_records: list[Metadata] = []
     attachments: dict[str, bytes] = {}
     written: int | None = None
@@ -41,9 +42,11 @@ def read_demo(path: str | os.PathLike) -> Demo:
     try:
         for record in scan(path, state):
             if isinstance(record, Message):
-                payloads.setdefault(record.channel_id, []).append(record.data)
+                payloads.setdefault(record.channel_id, []).append(record)
             elif isinstance(record, Channel):
                 channels[record.id] = record
+            elif isinstance(record, Schema):
+                schemas[record.id] = record
             elif isinstance(record, Metadata):
                 meta_records.append(record)
             elif isinstance(record, Attachment):
@@ -58,10 +61,11 @@ def read_demo(path: str | os.PathLike) -> Demo:
         raise DemoError(f"{path}: not an MCAP file ({state.problem or 'nothing after the magic bytes'})")
     unknown = sum(len(v) for cid, v in payloads.items() if cid not in channels)  # their channel was in a lost chunk
     streams, skipped = _decode_streams(channels, payloads, path)
+    encoded = _encoded_streams(channels, schemas, payloads, path)
     metadata = _decode_metadata(meta_records)
     read = sum(len(v) for v in payloads.values())
     lost = None if written is None else max(0, written - read) + unknown
-    demo = Demo(streams, metadata, attachments, path, state.complete, tuple(state.damaged), lost)
+    demo = Demo(streams, metadata, attachments, path, state.complete, tuple(state.damaged), lost, encoded)
     if state.damaged:
         stretches = ", ".join(f"{a}-{b}" for a, b in state.damaged)
         log.warning("%s: damaged: skipped %d stretch(es) of bytes (%s)%s; read everything else", path,
@@ -108,12 +112,11 @@ def _decode_streams(channels: dict, payloads: dict, path: Path) -> tuple[dict[st
     skipped = 0
     for cid, channel in channels.items():
         if channel.message_encoding != ENCODING:
-            log.warning("%s: skipping topic %s in encoding %r", path, channel.topic, channel.message_encoding)
-            continue
+            continue  # `_encoded_streams`
         meta = dict(channel.metadata)
         dtype, shape = channel_layout(channel.topic, meta, path)
         size = HEADER.size + dtype.itemsize * math.prod(shape)
-        chunks = payloads.get(cid, [])
+        chunks = [m.data for m in payloads.get(cid, [])]
         good = [p for p in chunks if len(p) == size]
         skipped += len(chunks) - len(good)
         record = np.dtype([("t_device", "<f8"), ("t_host", "<f8"), ("data", dtype, shape)])
@@ -123,6 +126,26 @@ def _decode_streams(channels: dict, payloads: dict, path: Path) -> tuple[dict[st
         streams[channel.topic] = Stream(channel.topic, best_clock(t_device, t_host), t_host, t_device,
                                         np.ascontiguousarray(table["data"]), meta)
     return streams, skipped
+
+
+def _encoded_streams(channels: dict, schemas: dict, messages: dict, path: Path) -> dict[str, EncodedStream]:
+    """The channels in other encodings (Foxglove's protobuf schemas), their messages as stored."""
+    out: dict[str, EncodedStream] = {}
+    for cid, channel in channels.items():
+        if channel.message_encoding == ENCODING:
+            continue
+        schema = schemas.get(channel.schema_id)
+        if schema is None:
+            log.warning("%s: skipping topic %s: its schema record was lost", path, channel.topic)
+            continue
+        records = messages.get(cid, [])
+        t_host = np.array([m.log_time for m in records], np.float64) / 1e9
+        publish = np.array([m.publish_time for m in records], np.float64) / 1e9
+        t_device = np.where(publish == t_host, np.nan, publish)
+        out[channel.topic] = EncodedStream(channel.topic, channel.message_encoding, schema.name, bytes(schema.data),
+                                           t_host, t_device, tuple(bytes(m.data) for m in records),
+                                           dict(channel.metadata))
+    return out
 
 
 def _decode_metadata(records: list) -> dict[str, Any]:

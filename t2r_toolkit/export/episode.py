@@ -116,10 +116,13 @@ def _state(rec: Reconstructor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def robot_episode(prepared: PreparedDemo, spec: HandSpec, *, retargeter: str = "kinematic:contact",
                   mode: Mode = "tracked", threshold: float = CONTACT_THRESHOLD_N, cameras: Sequence[Camera] = (),
                   on_images: Callable[[int, dict[str, np.ndarray]], None] | None = None,
+                  on_state: Callable[[int, Reconstructor, np.ndarray], None] | None = None,
                   progress: Progress | None = None) -> RobotEpisode:
     """Export one prepared demonstration (see the module docstring) at its rate. ``cameras``: render robot frames
     from these (`episode_cameras`; none: no frames), each passed to ``on_images(k, {camera name: (H, W, 3) uint8})``;
-    ``progress(done, total)`` counts the retargeted, then the simulated frames."""
+    ``on_state(k, reconstructor, forces)`` sees the simulated scene of frame ``k`` and its region forces (K,) [N]
+    (read only); ``progress(done, total)``
+    counts the retargeted, then the simulated frames."""
     from t2r_toolkit.export.render import FrameRenderer, with_cameras
 
     needs = retargeter_needs(retargeter)
@@ -149,6 +152,8 @@ def robot_episode(prepared: PreparedDemo, spec: HandSpec, *, retargeter: str = "
             state[k], forces, env[k] = _state(rec)
             tactile[k] = np.concatenate([forces, forces >= threshold])
             action[k] = np.concatenate([ref.q[k], ref.base_pose[k]])
+            if on_state is not None:
+                on_state(k, rec, forces)
             if renderer is not None:
                 on_images(k, renderer.render(rec.data))
             if k + 1 < T:

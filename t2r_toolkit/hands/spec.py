@@ -21,6 +21,11 @@ HUMAN_REGIONS = ("T1", "T2", "T3", "T4", "T5", "P1", "P2", "P3", "P4")
 """Semantic human tactile regions: fingertips thumb..little (T1-T5), palm quadrants (P1-P4)."""
 
 NUM_HUMAN_KEYPOINTS = 21
+MANO_BONES = ((0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (7, 8), (0, 9), (9, 10), (10, 11), (11, 12),
+              (0, 13), (13, 14), (14, 15), (15, 16), (0, 17), (17, 18), (18, 19), (19, 20), (5, 9), (9, 13), (13, 17))
+"""The bones between the 21 MANO keypoints (wrist 0; thumb 1-4, index 5-8, middle 9-12, ring 13-16, little 17-20)."""
+MANO_TIPS = (4, 8, 12, 16, 20)
+"""The MANO keypoints of the human fingertip regions T1..T5."""
 
 # Every number of a hand file is finite (``inf``/``nan`` are valid TOML floats: refused here) and within a range
 # that a real hand can have; an out-of-range value is a one-line error naming the field.
