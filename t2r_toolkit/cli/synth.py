@@ -38,6 +38,8 @@ def synth(
     side: Annotated[str, typer.Option("--side", help="Hand: right or left.")] = "right",
     config: Annotated[Path | None, typer.Option("--config", help="A TOML file of synthesizer settings "
                                                                    "(rates, noise, retries, assistance).")] = None,
+    camera: Annotated[bool, typer.Option("--camera", help="Also record the task camera's view (rendered): "
+                                                          "/camera/camera/image, as a real camera's.")] = False,
 ) -> None:
     """Synthesize demonstrations of TASK performed by a simulated person wearing the gloves."""
     from t2r_toolkit.cli.progress import Progress
@@ -45,6 +47,8 @@ def synth(
     from t2r_toolkit.synth.runner import resolve
 
     cfg = load_synth_config(config) if config is not None else SynthConfig()
+    if camera:
+        cfg = cfg.model_copy(update={"camera": cfg.camera.model_copy(update={"enabled": True})})
     _, object_name, style_name, _ = resolve(task, object, style, speed, cfg)  # bad names fail here, exit 2
     if side not in ("right", "left"):
         raise T2RError(f"unknown hand side {side!r}; expected 'right' or 'left'")

@@ -49,23 +49,29 @@ def with_cameras(build: Callable, cameras: Sequence[Camera], *, msaa_samples: in
 
     def build_with_cameras(scene: mujoco.MjSpec):
         instance = build(scene)
-        for cam in cameras:
-            R = cam.T_world_cam[:3, :3] @ CV_TO_MJ
-            w, h = cam.width, cam.height
-            # MuJoCo's principal point is the offset of the image centre from it, in pixel-corner coordinates
-            scene.worldbody.add_camera(name=CAMERA_PREFIX + cam.name, pos=cam.T_world_cam[:3, 3].tolist(),
-                                       quat=quat_from_matrix(R).tolist(), resolution=[w, h],
-                                       sensor_size=[w * 1e-5, h * 1e-5], focal_pixel=[cam.fx, cam.fy],
-                                       principal_pixel=[w / 2 - cam.cx - 0.5, h / 2 - cam.cy - 0.5])
-        scene.worldbody.add_light(name=CAMERA_PREFIX + "key", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-                                  pos=[-0.6, 0.3, 1.5], dir=[0.4, -0.2, -1.0],
-                                  diffuse=[0.6, 0.6, 0.6], specular=[0.1, 0.1, 0.1], castshadow=False)
-        scene.visual.global_.offwidth = max([scene.visual.global_.offwidth] + [c.width for c in cameras])
-        scene.visual.global_.offheight = max([scene.visual.global_.offheight] + [c.height for c in cameras])
-        scene.visual.quality.offsamples = msaa_samples
+        add_cameras(scene, cameras, msaa_samples=msaa_samples)
         return instance
 
     return build_with_cameras
+
+
+def add_cameras(scene: mujoco.MjSpec, cameras: Sequence[Camera], *, msaa_samples: int = 0) -> None:
+    """Add ``cameras`` (named `CAMERA_PREFIX` + name), a key light and a large enough offscreen buffer to a scene
+    before it is compiled (see `with_cameras`)."""
+    for cam in cameras:
+        R = cam.T_world_cam[:3, :3] @ CV_TO_MJ
+        w, h = cam.width, cam.height
+        # MuJoCo's principal point is the offset of the image centre from it, in pixel-corner coordinates
+        scene.worldbody.add_camera(name=CAMERA_PREFIX + cam.name, pos=cam.T_world_cam[:3, 3].tolist(),
+                                   quat=quat_from_matrix(R).tolist(), resolution=[w, h],
+                                   sensor_size=[w * 1e-5, h * 1e-5], focal_pixel=[cam.fx, cam.fy],
+                                   principal_pixel=[w / 2 - cam.cx - 0.5, h / 2 - cam.cy - 0.5])
+    scene.worldbody.add_light(name=CAMERA_PREFIX + "key", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                              pos=[-0.6, 0.3, 1.5], dir=[0.4, -0.2, -1.0],
+                              diffuse=[0.6, 0.6, 0.6], specular=[0.1, 0.1, 0.1], castshadow=False)
+    scene.visual.global_.offwidth = max([scene.visual.global_.offwidth] + [c.width for c in cameras])
+    scene.visual.global_.offheight = max([scene.visual.global_.offheight] + [c.height for c in cameras])
+    scene.visual.quality.offsamples = msaa_samples
 
 
 class TryOSMesa(RenderError):

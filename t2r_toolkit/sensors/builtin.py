@@ -8,6 +8,7 @@ from t2r_toolkit.hookspecs import hookimpl
 
 # scheme -> "module:Class"; resolved only when a source is opened, so listing imports nothing heavy.
 DRIVERS = {
+    "camera": "t2r_toolkit.sensors.camera:CameraDriver",
     "juqiao": "t2r_toolkit.sensors.juqiao:JuqiaoDriver",
     "twintac": "t2r_toolkit.sensors.lines:TwinTacDriver",
     "fsr": "t2r_toolkit.sensors.lines:FsrDriver",

@@ -179,6 +179,21 @@ class AssistConfig(StrictModel):
     """[N m s/rad]"""
 
 
+class CameraSimConfig(StrictModel):
+    """A camera filming the demonstration: the scene (the person's hand, the object, the table) rendered offscreen
+    from the task's camera (`t2r_toolkit.tasks.camera`) and recorded as the camera driver records a real one
+    (``/camera/camera/image``, JPEG, with its calibration; ``T_world_cam`` and ``camera_intrinsics`` in the
+    metadata). Off by default: rendering costs ~10 ms a frame in software OpenGL."""
+
+    enabled: bool = False
+    clock: ClockConfig = ClockConfig(rate_hz=30.0, drift_ppm=50.0, latency_s=0.03, jitter_s=0.003, device_clock=True)
+    """A 30 Hz camera that stamps its frames, ~30 ms from exposure to the host."""
+    width: Annotated[int, Field(ge=16, le=4096)] = 320
+    """[px] the image width; the height keeps the task camera's aspect (240)."""
+    quality: Annotated[int, Field(ge=1, le=100)] = 90
+    """JPEG quality."""
+
+
 class SynthConfig(StrictModel):
     """Everything the synthetic demonstrator can be configured with."""
 
@@ -195,6 +210,8 @@ class SynthConfig(StrictModel):
     touch: HumanTouchConfig = HumanTouchConfig()
     """The glove's flaws and the person's ways of touching (``[touch] enabled = false``: neither)."""
     assist: AssistConfig = AssistConfig()
+    camera: CameraSimConfig = CameraSimConfig()
+    """The camera's view of the demonstration (``[camera] enabled = true``, ``t2r demo synth --camera``)."""
     control_hz: Positive = 100.0
     """Rate of the scripted human's commands (the physics steps at the scene's 2 ms)."""
     rest_s: Positive = 1.2

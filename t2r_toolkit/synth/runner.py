@@ -38,8 +38,9 @@ from t2r_toolkit.synth.human import GloveReader, HumanHandParams, attach_human_h
 from t2r_toolkit.synth.human.flaws import GloveFlaws
 from t2r_toolkit.synth.motion import unwrap_angles
 from t2r_toolkit.synth.scripts import Demonstrator
-from t2r_toolkit.synth.streams import DeviceClock, GloveSim, ManusSim, TrackerSim
+from t2r_toolkit.synth.streams import CameraSim, DeviceClock, GloveSim, ManusSim, TrackerSim
 from t2r_toolkit.tasks import get_task
+from t2r_toolkit.tasks.camera import Camera
 from t2r_toolkit.types import Frame
 
 log = logging.getLogger(__name__)
@@ -74,6 +75,8 @@ class Attempt:
     assist: AssistLog = field(repr=False)
     phases: list[tuple[str, float]] = field(repr=False)
     """(phase, start time [s]) in order."""
+    camera: Camera | None = None
+    """The camera that filmed it (`SynthConfig.camera`), or None."""
     touch: dict = field(default_factory=dict, repr=False)
     """The human touch model of this attempt: the glove's drawn flaws and the person's touch plan and its outcome
     (the metadata's ``human_touch``)."""
@@ -119,6 +122,14 @@ def mount(T_world_wrist: np.ndarray) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_MOUNT
 
 
+def synth_camera(task, instance, config: SynthConfig) -> Camera:
+    """The camera filming a demonstration: the task's first camera (`Task.cameras`), named ``camera`` as a
+    recording's own camera is, at ``config.camera.width``."""
+    cam = task.cameras(instance)[0]
+    return Camera("camera", cam.T_world_cam, cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy
+                  ).resized(config.camera.width)
+
+
 def demo_filename(task: str, object: str, style: str, seed: int) -> str:
     """``<task>_<object>_<style>_<seed>.mcap``"""
     return f"{task}_{object}_{style}_{seed}.mcap"
@@ -150,12 +161,18 @@ def run_attempt(task: str, *, object: str | None, style: str, seed: int, attempt
     params = HumanHandParams.from_seed(seed if person is None else person)
     # streams 0-6 as before the touch model (so a demonstration with it turned off is the one it was); 7-8 draw
     # the person's touch and the glove's flaws
-    streams = np.random.SeedSequence([seed, attempt, 7] + ([variant] if variant else [])).spawn(9)
+    # stream 9 is the camera's clock (drawn only with the camera on)
+    streams = np.random.SeedSequence([seed, attempt, 7] + ([variant] if variant else [])).spawn(10)
     rng = [np.random.default_rng(s) for s in streams]
     script = get_script(task)(inst, style, params, side, rng[0])
     plan = TouchPlan.draw(script.style, config.touch.behaviours, rng[7], palm_rest=script.palm_rest)
     T0 = script.start()
     hand = attach_human_hand(scene, params, side=side, prefix=PREFIX, pos=T0[:3, 3], quat=quat_from_matrix(mount(T0)))
+    camera = synth_camera(get_task(task), inst, config) if config.camera.enabled else None
+    if camera is not None:
+        from t2r_toolkit.export.render import add_cameras
+
+        add_cameras(scene, [camera])
     model = scene.compile()
     hand = hand.bind(model)
     data = mujoco.MjData(model)
@@ -174,6 +191,9 @@ def run_attempt(task: str, *, object: str | None, style: str, seed: int, attempt
                (DeviceClock(config.glove, rng[4], host_epoch), glove),
                (DeviceClock(config.object_pose, rng[5], host_epoch),
                 TrackerSim(body, config.object_noise, rng[6], inst.object.name))]
+    if camera is not None:
+        devices.append((DeviceClock(config.camera.clock, rng[9], host_epoch), CameraSim(model, camera,
+                                                                                        config.camera.quality)))
     tracker = inst.tracker(model, hands=(PREFIX,))
     assist, assist_log = Assist(model, body, config.assist), AssistLog()
     dt_control = 1.0 / config.control_hz
@@ -216,6 +236,9 @@ def run_attempt(task: str, *, object: str | None, style: str, seed: int, attempt
             last_report = data.time
             progress(float(data.time), human.phase)
     data.xfrc_applied[:] = 0.0
+    for _, device in devices:
+        if isinstance(device, CameraSim):
+            device.close()  # its OpenGL context (an exception before this leaves it to the process's end)
     if failure is None and human.missed:
         failure = f"the grasp was not a {style}: the {', '.join(human.missed)} never touched the object"
     elif failure is None and script.style.palm and not human.palm_touched:
@@ -225,7 +248,7 @@ def run_attempt(task: str, *, object: str | None, style: str, seed: int, attempt
     return Attempt(completion=float(tracker.completion()), failure=failure, stage=tracker.stage,
                    details={k: float(v) for k, v in tracker.details().items()}, duration_s=float(data.time),
                    wall_s=time.perf_counter() - wall0, assisted=helped, frames=frames, assist=assist_log, phases=phases,
-                   touch=touch)
+                   touch=touch, camera=camera)
 
 
 def synthesize(task: str, *, object: str | None = None, style: str | None = None, seed: int = 0, variant: int = 0,
@@ -299,7 +322,15 @@ def metadata(task, object_name, style, speed, factor, seed, side, person, attemp
                      "object_pose": config.object_pose.rate_hz},
         "synth_config": config.model_dump(),
         "operator": f"simulated person {seed if person is None else person}",
+        **({} if trial.camera is None else camera_metadata(trial.camera)),
     }
+
+
+def camera_metadata(camera: Camera) -> dict[str, Any]:
+    """``T_world_cam`` and ``camera_intrinsics`` of the recording's camera (``docs/file-format.md``)."""
+    c = camera
+    return {"T_world_cam": c.T_world_cam.tolist(),
+            "camera_intrinsics": {"width": c.width, "height": c.height, "fx": c.fx, "fy": c.fy, "cx": c.cx, "cy": c.cy}}
 
 
 def write_demo(path: str | Path, trial: Attempt, meta: dict[str, Any], host_epoch: float) -> None:
@@ -307,7 +338,7 @@ def write_demo(path: str | Path, trial: Attempt, meta: dict[str, Any], host_epoc
     from t2r_toolkit.demo.format import DemoWriter
 
     sources = {"HandMotionFrame": "synthetic:manus", "TaxelFrame": "synthetic:juqiao",
-               "ObjectPoseFrame": "synthetic:foundationpose"}
+               "ObjectPoseFrame": "synthetic:foundationpose", "ImageFrame": "synthetic:camera"}
     assist_t = trial.assist.t
     assist_w = trial.assist.wrenches
     with DemoWriter(path, metadata=meta) as out:

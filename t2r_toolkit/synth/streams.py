@@ -8,7 +8,8 @@
   turned off, a real glove's flaws (`t2r_toolkit.synth.human.flaws`); bend sensors, the IMU quaternion; no device
   clock);
 - `TrackerSim` -> `ObjectPoseFrame` (FoundationPose: ``T_world_obj`` with per-frame jitter and a calibration
-  offset, stamped by the camera).
+  offset, stamped by the camera);
+- `CameraSim` -> `ImageFrame` (the camera's view: the scene rendered offscreen, JPEG, with its intrinsics).
 
 Times: ``t`` is simulation time [s]; ``t_host = host_epoch + t + delay``.
 """
@@ -24,7 +25,8 @@ from t2r_toolkit.synth.config import ClockConfig, GloveNoiseConfig, HandMotionNo
 from t2r_toolkit.synth.human import GloveNoise, GloveReader, HumanHand
 from t2r_toolkit.synth.human.flaws import GloveFlaws
 from t2r_toolkit.synth.motion import matrix_to_pose
-from t2r_toolkit.types import HandMotionFrame, ObjectPoseFrame, TaxelFrame
+from t2r_toolkit.tasks.camera import Camera
+from t2r_toolkit.types import HandMotionFrame, ImageFrame, ObjectPoseFrame, TaxelFrame
 
 SENSOR_TYPE = {"right": 2, "left": 1}
 """Juqiao sensor-type byte of each glove."""
@@ -128,3 +130,29 @@ class TrackerSim:
         T[:3, :3] = _small_rotation(self.rng, math.radians(n.rotation_sigma_deg)) @ data.xmat[b].reshape(3, 3)
         T[:3, 3] = data.xpos[b] + self.bias + self.rng.normal(0.0, n.position_sigma_m, 3)
         return ObjectPoseFrame(t_device=t_device, t_host=t_host, pose=matrix_to_pose(T), object_id=self.object_id)
+
+
+class CameraSim:
+    """A camera filming the scene: ``model`` rendered offscreen from ``camera`` (added to the scene before it was
+    compiled, `t2r_toolkit.export.render.add_cameras`), JPEG-encoded. `close` frees its OpenGL context."""
+
+    def __init__(self, model: mujoco.MjModel, camera: Camera, quality: int = 90):
+        from t2r_toolkit.export.render import FrameRenderer
+
+        self.camera, self.quality = camera, int(quality)
+        self.renderer = FrameRenderer(model, [camera])
+
+    def sample(self, data: mujoco.MjData, t_device: float, t_host: float) -> ImageFrame:
+        import io
+
+        from PIL import Image
+
+        rgb = self.renderer.render(data)[self.camera.name]
+        buf = io.BytesIO()
+        Image.fromarray(rgb).save(buf, format="JPEG", quality=self.quality)
+        c = self.camera
+        return ImageFrame(t_device=t_device, t_host=t_host, data=buf.getvalue(), format="jpeg", width=c.width,
+                          height=c.height, camera=c.name, intrinsics=(c.fx, c.fy, c.cx, c.cy))
+
+    def close(self) -> None:
+        self.renderer.close()
