@@ -58,5 +58,13 @@ def t2r_robots(register: Callable[..., None]) -> None:
 
 
 @hookspec
+def t2r_frame_processors(register: Callable[..., None]) -> None:
+    """Register frame processors (a real camera frame -> a robot-ready frame: segment the human hand, inpaint,
+    composite the rendered robot): ``register(name, factory)``; ``factory(**options)`` returns a
+    `t2r_toolkit.export.processing.FrameProcessor` (a ``"module:Class"`` string is imported when first used). The
+    name is what ``t2r export lerobot --processor`` takes."""
+
+
+@hookspec
 def t2r_commands(app: Any) -> None:
     """Add CLI commands to the Typer app ``t2r`` (``app.command()(fn)`` or ``app.add_typer(sub, name=...)``)."""

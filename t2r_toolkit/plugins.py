@@ -40,6 +40,7 @@ BUILTIN_PLUGINS: dict[str, str] = {
     "builtin.retargeters": "t2r_toolkit.retarget.builtin",
     "builtin.tasks": "t2r_toolkit.tasks.builtin",
     "builtin.robots": "t2r_toolkit.robot.builtin",
+    "builtin.frame_processors": "t2r_toolkit.export.builtin",
 }
 
 T = TypeVar("T")
@@ -152,6 +153,7 @@ KINDS: dict[str, tuple[str, Callable[[Any], Any] | None]] = {
     "tasks": ("t2r_tasks", None),
     "retargeters": ("t2r_retargeters", None),
     "robots": ("t2r_robots", None),
+    "frame_processors": ("t2r_frame_processors", None),
 }
 
 

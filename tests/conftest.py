@@ -139,3 +139,31 @@ def plugin_path(tmp_path, monkeypatch):
         if str(getattr(module, "__file__", None) or "").startswith(str(root)):
             del sys.modules[name]
     plugins.reset()
+
+
+@pytest.fixture(scope="session")
+def camera_demo(tmp_path_factory) -> Path:
+    """A synthetic pick demonstration filmed by its camera (``t2r demo synth --camera``), shared by the camera and
+    frame-processor tests (rendering it takes seconds)."""
+    from t2r_toolkit.synth import SynthConfig, synthesize
+
+    path = tmp_path_factory.mktemp("camera_demo") / "pick_cube_pinch_1.mcap"
+    synthesize("pick", object="cube", seed=1, speed="fast", path=path,
+               config=SynthConfig.model_validate({"camera": {"enabled": True}}))
+    return path
+
+
+def skin_mask(rgb):
+    """(H, W) bool: the simulated person's skin (rgba 0.85 0.68 0.58, shaded) in a synthetic camera frame, not the
+    flat-lit table (the commonest colour of the lit pixels), the red cube or the edges they blend into."""
+    import cv2
+    import numpy as np
+
+    rgb = rgb.astype(int)
+    lit = rgb.reshape(-1, 3)[rgb.reshape(-1, 3).max(axis=1) > 40]  # not the black sky
+    colours, counts = np.unique(lit // 8, axis=0, return_counts=True)
+    table = 8 * colours[np.argmax(counts)] + 4
+    skin = ((rgb[..., 0] > rgb[..., 1]) & (rgb[..., 1] > rgb[..., 2]) & (rgb[..., 0] - rgb[..., 2] > 25)
+            & (rgb[..., 1] > 0.68 * rgb[..., 0]) & (np.abs(rgb - table).max(axis=-1) > 15))  # skin g/r ~0.8, cube ~0.4
+    edges = ((rgb[..., 0] - rgb[..., 1] > 60) | (rgb.max(axis=-1) < 40)).astype(np.uint8)  # the cube, the sky
+    return skin & (cv2.dilate(edges, np.ones((7, 7), np.uint8)) == 0)  # their blended edges are not skin

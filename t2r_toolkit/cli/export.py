@@ -26,6 +26,9 @@ def lerobot(
                                       "(the object by physics).")] = "tracked",
     append: Annotated[bool, typer.Option("--append", help="Add episodes to an existing dataset with the same "
                                          "features.")] = False,
+    processor: Annotated[str, typer.Option("--processor", help="Frame processor for recordings with their own "
+                                           "camera: classical, a plugin's, or none (the rendered robot frames).")
+                         ] = "classical",
 ) -> None:
     """Retarget, simulate and render demonstrations as a LeRobot v3.0 dataset: the robot's joints and base pose,
     its tactile forces and contacts, the object pose, the retargeter's targets as actions, rendered robot frames,
@@ -41,7 +44,8 @@ def lerobot(
     if mode not in ("tracked", "free"):
         raise T2RError(f"--mode {mode!r}: expected tracked or free")
     spec = get_plugins().hands.get(hand)
-    options = ExportOptions(retargeter=retargeter, fps=fps, video=video, width=width, mode=mode, append=append)
+    options = ExportOptions(retargeter=retargeter, fps=fps, video=video, width=width, mode=mode, append=append,
+                            processor=processor)
     console = Console(stderr=True)
     columns = (TextColumn(f"[{{task.fields[number]}}/{len(demos)}] {{task.description}}"), BarColumn(),
                TaskProgressColumn(), TimeRemainingColumn())

@@ -37,6 +37,7 @@ from t2r_toolkit.retarget.contract import Progress
 from t2r_toolkit.retarget.offline import run_retargeter
 from t2r_toolkit.retarget.registry import build_retargeter, retargeter_needs
 from t2r_toolkit.sensors.pose import load_transform
+from t2r_toolkit.sim.handsim import ROBOT_PREFIX
 from t2r_toolkit.sim.objects import scene_builder, task_object_geometry
 from t2r_toolkit.sim.reconstruct import CONTACT_THRESHOLD_N, Mode, Reconstructor
 from t2r_toolkit.tasks.base import get_task
@@ -79,26 +80,33 @@ class RobotEpisode:
         return self.frames / self.fps
 
 
-def recording_camera(meta: DemoMetadata) -> Camera | None:
-    """The recording's own camera (``T_world_cam`` and `INTRINSICS_KEY` in its metadata), or None."""
+def recording_camera(meta: DemoMetadata, recorded: dict | None = None) -> Camera | None:
+    """The recording's own camera, or None: its pose ``T_world_cam`` from the metadata, its intrinsics from the
+    metadata's `INTRINSICS_KEY` or else from the calibration of the one camera it recorded (``recorded``:
+    `t2r_toolkit.demo.images.camera_images`); named after that camera (``camera`` without one)."""
     raw = meta.extra.get(INTRINSICS_KEY)
     pose = meta.extra.get("T_world_cam")
+    single = next(iter(recorded.values())) if recorded and len(recorded) == 1 else None
+    if raw is None and single is not None and single.intrinsics is not None:
+        fx, fy, cx, cy = single.intrinsics
+        raw = {"width": single.width, "height": single.height, "fx": fx, "fy": fy, "cx": cx, "cy": cy}
     if raw is None or pose is None:
         return None
     try:
         T = load_transform(pose, "T_world_cam")
         width, height = int(raw["width"]), int(raw["height"])
-        return Camera("camera", T, width, height, float(raw["fx"]), float(raw["fy"]), float(raw["cx"]),
-                      float(raw["cy"]))
+        return Camera(single.name if single is not None else "camera", T, width, height, float(raw["fx"]),
+                      float(raw["fy"]), float(raw["cx"]), float(raw["cy"]))
     except (KeyError, TypeError, ValueError, T2RError) as exc:
         raise ExportError(f"{meta.source}: metadata {INTRINSICS_KEY} / T_world_cam: expected "
                           "{width, height, fx, fy, cx, cy} [px] and a (4, 4) or (7,) pose: " + str(exc)) from None
 
 
-def episode_cameras(meta: DemoMetadata, build: Callable, width: int) -> tuple[Camera, ...]:
-    """The camera robot frames of a demonstration are rendered from, at ``width`` px: the recording's, else the
-    task's first (`Task.cameras`)."""
-    cam = recording_camera(meta)
+def episode_cameras(meta: DemoMetadata, build: Callable, width: int, recorded: dict | None = None
+                    ) -> tuple[Camera, ...]:
+    """The camera robot frames of a demonstration are rendered from, at ``width`` px: the recording's
+    (`recording_camera`), else the task's first (`Task.cameras`)."""
+    cam = recording_camera(meta, recorded)
     if cam is None:
         instance = build(mujoco.MjSpec())
         cam = get_task(meta.task).cameras(instance)[0]
@@ -115,11 +123,14 @@ def _state(rec: Reconstructor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def robot_episode(prepared: PreparedDemo, spec: HandSpec, *, retargeter: str = "kinematic:contact",
                   mode: Mode = "tracked", threshold: float = CONTACT_THRESHOLD_N, cameras: Sequence[Camera] = (),
-                  on_images: Callable[[int, dict[str, np.ndarray]], None] | None = None,
+                  on_images: Callable[[int, dict[str, np.ndarray], dict[str, np.ndarray] | None], None] | None = None,
+                  robot_masks: bool = False,
                   on_state: Callable[[int, Reconstructor, np.ndarray], None] | None = None,
                   progress: Progress | None = None) -> RobotEpisode:
     """Export one prepared demonstration (see the module docstring) at its rate. ``cameras``: render robot frames
-    from these (`episode_cameras`; none: no frames), each passed to ``on_images(k, {camera name: (H, W, 3) uint8})``;
+    from these (`episode_cameras`; none: no frames), each passed to ``on_images(k, {camera name: (H, W, 3) uint8},
+    masks)``, ``masks`` ``{camera name: (H, W) bool}`` where the robot hand is visible with ``robot_masks`` (a
+    segmentation render more), else None;
     ``on_state(k, reconstructor, forces)`` sees the simulated scene of frame ``k`` and its region forces (K,) [N]
     (read only); ``progress(done, total)``
     counts the retargeted, then the simulated frames."""
@@ -140,6 +151,8 @@ def robot_episode(prepared: PreparedDemo, spec: HandSpec, *, retargeter: str = "
     rec = Reconstructor(spec, with_cameras(build, cameras) if cameras else build, mode=mode, threshold=threshold,
                         track_task=mode != "tracked")
     renderer = FrameRenderer(rec.model, cameras) if cameras else None
+    robot_geoms = [g for g in range(rec.model.ngeom)
+                   if rec.model.body(rec.model.geom_bodyid[g]).name.startswith(ROBOT_PREFIX)]
     K = len(rec.hand.region_names)
     state, action = np.zeros((T, spec.dof + 7)), np.zeros((T, spec.dof + 7))
     tactile, env = np.zeros((T, 2 * K)), np.zeros((T, 7))
@@ -155,7 +168,7 @@ def robot_episode(prepared: PreparedDemo, spec: HandSpec, *, retargeter: str = "
             if on_state is not None:
                 on_state(k, rec, forces)
             if renderer is not None:
-                on_images(k, renderer.render(rec.data))
+                on_images(k, renderer.render(rec.data), renderer.masks(rec.data, robot_geoms) if robot_masks else None)
             if k + 1 < T:
                 rec.step(ref.q[k], ref.q_base[k], float(dts[k]), poses[k + 1])
             if progress is not None and (k % every == 0 or k == T - 1):

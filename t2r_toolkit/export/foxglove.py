@@ -161,7 +161,7 @@ def export_foxglove(demo: str | Path, spec: HandSpec, out: str | Path, options: 
             log_message("/human/hand", _human_hand(m, prepared.keypoints[k], None if touch is None else touch[k], ts),
                         ns[k])
 
-        def on_images(k: int, images: dict) -> None:
+        def on_images(k: int, images: dict, masks: dict | None) -> None:
             (cam,) = cameras
             ts = stamp(prepared.t[k])
             log_message("/robot/camera/image", m.CompressedImage(timestamp=ts, frame_id=cam.name,

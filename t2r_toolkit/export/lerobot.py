@@ -58,6 +58,11 @@ class ExportOptions(StrictModel):
     """Frames between key frames (LeRobot's default 2: fast random access while training)."""
     append: bool = False
     """Add to an existing dataset with the same features (else an existing dataset is an error)."""
+    processor: str = "classical"
+    """The frame processor (`t2r_toolkit.export.processing`) that turns a recording's own camera images into
+    robot-ready frames, when it has them: ``classical`` (built in), a plugin's, or ``none`` (the rendered frames)."""
+    processor_options: dict = Field(default_factory=dict)
+    """Keywords of the processor's factory (``{"margin_px": 4}``)."""
 
 
 @dataclass(frozen=True)
@@ -85,6 +90,8 @@ class _Planned:
     prepared: PreparedDemo
     cameras: tuple
     features: dict
+    recorded: object | None = None
+    """The recorded camera (`t2r_toolkit.demo.images.CameraImages`) its frames are processed from, or None."""
 
 
 def _check_inputs(paths: Sequence[Path], options: ExportOptions) -> None:
@@ -100,13 +107,23 @@ def _check_inputs(paths: Sequence[Path], options: ExportOptions) -> None:
 
         encoder_name(options.codec)
         check_gl()
+        if options.processor != "none":
+            from t2r_toolkit.plugins import get_plugins
+
+            get_plugins()["frame_processors"].get(options.processor)  # an unknown name lists the registered ones
 
 
 def _plan(path: Path, spec: HandSpec, options: ExportOptions) -> _Planned:
     """A demonstration on the control clock, its cameras and the features its episode will have."""
+    from t2r_toolkit.demo.images import camera_images
+
     prepared = prepare(path, float(options.fps), touch=False, purpose="to export")
-    cameras = episode_cameras(prepared.meta, scene_builder(prepared.meta), options.width) if options.video else ()
-    return _Planned(path, prepared, cameras, robot_features(spec, cameras, human_touch=prepared.human_touch is not None))
+    recorded = camera_images(prepared.raw) if options.video else {}
+    cameras = (episode_cameras(prepared.meta, scene_builder(prepared.meta), options.width, recorded)
+               if options.video else ())
+    source = recorded.get(cameras[0].name) if cameras and options.processor != "none" else None
+    return _Planned(path, prepared, cameras, robot_features(spec, cameras, human_touch=prepared.human_touch is not None),
+                    source)
 
 
 def export_lerobot(demos: Sequence[str | Path], spec: HandSpec, out: str | Path, options: ExportOptions | None = None,
@@ -165,14 +182,22 @@ def _export_one(item: _Planned, spec: HandSpec, options: ExportOptions, writer: 
                                                  gop=options.gop)
                 stats[cam.name] = ImageStats()
 
-        def on_images(k: int, images: dict) -> None:
-            for name, rgb in images.items():
+        def write(name: str, frames: list) -> None:
+            for rgb in frames:
                 encoders[name].write(rgb)
                 stats[name].add(rgb)
 
+        processing = _Processing(item, options) if item.recorded is not None else None
+
+        def on_images(k: int, images: dict, masks: dict | None) -> None:
+            for name, rgb in images.items():
+                write(name, [rgb] if processing is None else processing.process(k, rgb, masks[name]))
+
         episode = robot_episode(item.prepared, spec, retargeter=options.retargeter, mode=options.mode,
                                 threshold=options.threshold, cameras=item.cameras, on_images=on_images,
-                                progress=progress)
+                                robot_masks=processing is not None, progress=progress)
+        if processing is not None:
+            write(item.cameras[0].name, processing.finish(episode.frames))
         for video in encoders.values():
             video.close()
     except BaseException:
@@ -182,3 +207,47 @@ def _export_one(item: _Planned, spec: HandSpec, options: ExportOptions, writer: 
     info = {"stats": {IMAGE_PREFIX + n: s.stats() for n, s in stats.items()},
             "video": {IMAGE_PREFIX + n: v.info for n, v in encoders.items()}}
     return episode, files, info
+
+
+class _Processing:
+    """One episode's camera frames through the frame processor (`t2r_toolkit.export.processing`)."""
+
+    def __init__(self, item: _Planned, options: ExportOptions):
+        from t2r_toolkit.export.processing import build_processor
+
+        self.item, self.name = item, options.processor
+        self.processor = build_processor(options.processor, **options.processor_options)
+        self.camera = item.cameras[0]
+        self.shape = (self.camera.height, self.camera.width, 3)
+        self.nearest = item.recorded.nearest(item.prepared.t)
+        self.returned = 0
+
+    def process(self, k: int, robot, mask) -> list:
+        import numpy as np
+
+        from t2r_toolkit.export.processing import CameraFrame, check_outputs
+        from t2r_toolkit.geometry import quat_to_matrix
+
+        p = self.item.prepared
+        image = self.item.recorded.rgb(int(self.nearest[k]))
+        if image.shape != self.shape:
+            from t2r_toolkit.sensors.camera import require_cv2
+
+            cv2 = require_cv2()
+            image = cv2.resize(image, (self.camera.width, self.camera.height), interpolation=cv2.INTER_AREA)
+        wrist = p.wrist[k]
+        keypoints = p.keypoints[k] @ quat_to_matrix(wrist[3:]).T + wrist[:3]
+        frame = CameraFrame(index=k, t=float(p.t[k]), image=image, robot=robot, robot_mask=mask, camera=self.camera,
+                            keypoints_world=keypoints, object_pose=np.asarray(p.object_pose[k]))
+        out = check_outputs(self.name, self.processor.process(frame), self.shape)
+        self.returned += len(out)
+        return out
+
+    def finish(self, frames: int) -> list:
+        from t2r_toolkit.export.processing import ProcessorError, check_outputs
+
+        out = check_outputs(self.name, self.processor.finish(), self.shape)
+        if self.returned + len(out) != frames:
+            raise ProcessorError(f"{self.item.path}: frame processor {self.name!r} returned "
+                                 f"{self.returned + len(out)} frames for the episode's {frames}")
+        return out

@@ -165,6 +165,37 @@ class FrameRenderer:
             out[cam.name] = np.flipud(rgb).copy()
         return out
 
+    def masks(self, data: mujoco.MjData, geoms: np.ndarray) -> dict[str, np.ndarray]:
+        """{camera name: (height, width) bool} where one of ``geoms`` (ids) is the nearest surface: a segmentation
+        render (each geom drawn in its own flat colour), so what occludes them is left out."""
+        self.context.make_current()
+        flags = self._scene.flags
+        wanted = np.zeros(self.model.ngeom + 1, bool)
+        wanted[np.asarray(geoms, int)] = True
+        out = {}
+        flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = True
+        try:
+            for cam in self.cameras:
+                mujoco.mjv_updateScene(self.model, data, self._option, None, self._cams[cam.name],
+                                       mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+                rect = mujoco.MjrRect(0, 0, cam.width, cam.height)
+                mujoco.mjr_render(rect, self._scene, self._mjr)
+                rgb = np.empty((cam.height, cam.width, 3), np.uint8)
+                mujoco.mjr_readPixels(rgb, None, rect, self._mjr)
+                c = rgb.astype(np.int64)
+                seg = c[..., 0] + 256 * c[..., 1] + 65536 * c[..., 2] - 1  # -1: background
+                n = self._scene.ngeom
+                objid = np.full(n + 1, self.model.ngeom, np.int64)  # the last slot: nothing wanted
+                for i in range(n):
+                    g = self._scene.geoms[i]
+                    if g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
+                        objid[i] = g.objid
+                seg = np.where((seg >= 0) & (seg < n), seg, n)
+                out[cam.name] = np.flipud(wanted[objid[seg]]).copy()
+        finally:
+            flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = False
+        return out
+
     def close(self) -> None:
         if self._mjr is not None:
             self.context.make_current()

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import t2r
+from conftest import skin_mask, t2r
 
 from t2r_toolkit.demo.images import camera_images
 from t2r_toolkit.demo.reader import read_demo
@@ -123,19 +123,15 @@ def test_a_missing_device_is_one_line(tmp_path):
     assert res.err.strip() == "error: camera:/dev/no-such-camera: no such camera device or folder '/dev/no-such-camera'"
 
 
-def test_the_synthetic_camera_films_the_hand_it_records(tmp_path):
+def test_the_synthetic_camera_films_the_hand_it_records(camera_demo):
     """The rendered camera and the recorded hand motion agree: the skin-coloured pixels of a frame sit where the
     recorded keypoints project with the recording's T_world_cam and intrinsics."""
     from t2r_toolkit.geometry import quat_to_matrix
-    from t2r_toolkit.synth import SynthConfig, synthesize
     from t2r_toolkit.tasks.camera import Camera
 
-    cfg = SynthConfig.model_validate({"camera": {"enabled": True}})
-    path = tmp_path / "pick.mcap"
-    result = synthesize("pick", object="cube", seed=1, speed="fast", config=cfg, path=path)
-    demo = read_demo(path)
+    demo = read_demo(camera_demo)
     cam = camera_images(demo)["camera"]
-    assert abs(len(cam) - 30 * result.duration_s) < 3
+    assert abs(len(cam) - 30 * demo.duration) < 3
     meta = demo.metadata["camera_intrinsics"]
     assert (meta["width"], meta["height"]) == (cam.width, cam.height) == (320, 240)
     assert np.allclose(cam.intrinsics, [meta["fx"], meta["fy"], meta["cx"], meta["cy"]])
@@ -149,13 +145,7 @@ def test_the_synthetic_camera_films_the_hand_it_records(tmp_path):
         pose = wrist.data[j]
         world = keypoints.data[j] @ quat_to_matrix(pose[3:]).T + pose[:3]
         uv, depth = camera.project(world)
-        rgb = cam.rgb(i).astype(int)
-        colours, counts = np.unique(rgb.reshape(-1, 3) // 4, axis=0, return_counts=True)
-        table = 4 * colours[np.argmax(counts)] + 2  # the flat-lit table is the frame's commonest colour
-        skin = ((rgb[..., 0] > rgb[..., 1]) & (rgb[..., 1] > rgb[..., 2]) & (rgb[..., 0] - rgb[..., 2] > 25)
-                & (np.abs(rgb[..., 0] - rgb[..., 1]) < 70) & (np.abs(rgb - table).max(axis=-1) > 15))
-        edges = ((rgb[..., 0] - rgb[..., 1] > 60) | (rgb.max(axis=-1) < 40)).astype(np.uint8)  # the cube, the sky
-        skin &= cv2.dilate(edges, np.ones((7, 7), np.uint8)) == 0  # their blended edges are not skin
+        skin = skin_mask(cam.rgb(i))
         assert (depth > 0).all()
         near = [skin[max(0, int(round(v)) - 4):int(round(v)) + 5, max(0, int(round(u)) - 4):int(round(u)) + 5].any()
                 for u, v in uv]
