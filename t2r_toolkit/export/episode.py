@@ -113,11 +113,13 @@ def episode_cameras(meta: DemoMetadata, build: Callable, width: int, recorded: d
     return (cam.resized(width),)
 
 
-def _state(rec: Reconstructor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The simulated robot (dof + 7), its region forces (K,) [N] and the object pose (7,) now."""
+def _state(rec: Reconstructor, forces: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The simulated robot (dof + 7), its region forces (K,) [N] (``forces``: those `Reconstructor.step` just
+    read) and the object pose (7,) now."""
     d, body = rec.data, rec.hand.base_body_id
     state = np.concatenate([rec.hand.get_q(d), d.xpos[body], d.xquat[body]])
-    forces = rec.scene.region_forces(d.sensordata[None])[0]
+    if forces is None:
+        forces = rec.scene.region_forces(d.sensordata[None])[0]
     return state, forces, rec.scene.object_pose(d.qpos[None])[0]
 
 
@@ -162,7 +164,7 @@ def robot_episode(prepared: PreparedDemo, spec: HandSpec, *, retargeter: str = "
         rec.reset(ref.q[0], ref.q_base[0], poses[0])
         dts = np.diff(prepared.t)
         for k in range(T):
-            state[k], forces, env[k] = _state(rec)
+            state[k], forces, env[k] = _state(rec, None if k == 0 else contact.forces)
             tactile[k] = np.concatenate([forces, forces >= threshold])
             action[k] = np.concatenate([ref.q[k], ref.base_pose[k]])
             if on_state is not None:
@@ -170,7 +172,7 @@ def robot_episode(prepared: PreparedDemo, spec: HandSpec, *, retargeter: str = "
             if renderer is not None:
                 on_images(k, renderer.render(rec.data), renderer.masks(rec.data, robot_geoms) if robot_masks else None)
             if k + 1 < T:
-                rec.step(ref.q[k], ref.q_base[k], float(dts[k]), poses[k + 1])
+                contact = rec.step(ref.q[k], ref.q_base[k], float(dts[k]), poses[k + 1])
             if progress is not None and (k % every == 0 or k == T - 1):
                 progress(T + k + 1, 2 * T)
     finally:

@@ -276,12 +276,18 @@ class HandModel:
                                       for n in [*spec.joints, *(BASE_JOINTS if self.floating else ())]])
         self.base_body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, prefix + spec.base.body)
         self.region_names = list(spec.tactile_regions)
-        self._region_rows: list[np.ndarray] = []
-        for region, cfg in spec.tactile_regions.items():
+        rows, owner = [], []
+        for r, (region, cfg) in enumerate(spec.tactile_regions.items()):
             names = [REGION_SENSOR_PREFIX + region + ("" if len(cfg.geoms) == 1 else f"_{k}") for k in range(len(cfg.geoms))]
             ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, prefix + n) for n in names]
             # the net force vector (3 values after "found") of each sensor of this region
-            self._region_rows.append(np.array([model.sensor_adr[i] + 1 + np.arange(3) for i in ids if i >= 0]))
+            rows += [model.sensor_adr[i] + 1 + np.arange(3) for i in ids if i >= 0]
+            owner += [r for i in ids if i >= 0]
+        self._sensor_rows = np.array(rows, int).reshape(-1, 3)
+        """(S, 3) the sensordata rows of every region sensor's net force vector."""
+        self._sensor_region = np.zeros((len(self.region_names), len(rows)))
+        """(K, S) 1 where sensor s belongs to region k: a region's force is the sum of its sensors' vectors."""
+        self._sensor_region[owner, np.arange(len(rows))] = 1.0
         self.keypoint_ids = [self._frame_id(kp.frame, kp.type) for kp in spec.keypoints]
 
     def _frame_id(self, name: str, kind: str) -> int:
@@ -309,13 +315,11 @@ class HandModel:
     def region_forces(self, data: mujoco.MjData | np.ndarray) -> np.ndarray:
         """Magnitude of the net contact force on each tactile region [N], ``(K,)`` (or ``(N, K)`` for batched sensordata)."""
         sensordata = data.sensordata if isinstance(data, mujoco.MjData) else np.asarray(data)
-        if not self._region_rows:  # a hand without tactile regions (`t2r hands check` fails it) feels nothing
-            return np.zeros((*sensordata.shape[:-1], 0))
-        out = []
-        for rows in self._region_rows:
-            vec = sensordata[..., rows].sum(axis=-2)  # sum of the region's geom net-force vectors
-            out.append(np.linalg.norm(vec, axis=-1))
-        return np.stack(out, axis=-1)
+        if not len(self._sensor_rows):  # a hand without tactile regions (`t2r hands check` fails it) feels nothing
+            return np.zeros((*sensordata.shape[:-1], len(self.region_names)))
+        vectors = sensordata[..., self._sensor_rows]  # (..., S, 3)
+        per_region = np.matmul(self._sensor_region, vectors)  # (..., K, 3): each region's summed vector
+        return np.sqrt((per_region ** 2).sum(axis=-1))
 
     def keypoint_positions(self, data: mujoco.MjData) -> np.ndarray:
         """World positions of the hand file's keypoint frames, ``(len(keypoints), 3)`` [m]."""
