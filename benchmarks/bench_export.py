@@ -82,11 +82,35 @@ def parts(demo: Path, spec, repeats: int) -> dict:
     return out
 
 
-BONES = [(0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (7, 8), (0, 9), (9, 10), (10, 11), (11, 12),
-         (0, 13), (13, 14), (14, 15), (15, 16), (0, 17), (17, 18), (18, 19), (19, 20), (5, 9), (9, 13), (13, 17)]
-"""The 21 MANO keypoints' bones (wrist 0; thumb 1-4, index 5-8, middle 9-12, ring 13-16, little 17-20)."""
-TIPS = (4, 8, 12, 16, 20)
-"""The keypoints of the human's fingertip regions T1..T5."""
+def profile(demo: Path, spec) -> dict:
+    """Where one export without video spends its time (cProfile, cumulative seconds of the named functions; the
+    profiler's own overhead inflates the total by ~10-20 %)."""
+    import cProfile
+    import pstats
+
+    from t2r_toolkit.export import ExportOptions, export_lerobot
+
+    with tempfile.TemporaryDirectory() as tmp:
+        profiler = cProfile.Profile()
+        profiler.enable()
+        export_lerobot([demo], spec, Path(tmp) / "p", ExportOptions(video=False))
+        profiler.disable()
+    stats = pstats.Stats(profiler).stats  # (file, line, name) -> (calls, primitive calls, own s, cumulative s, ...)
+
+    def cumulative(file_end: str, name: str, own: bool = False) -> float:
+        return sum(v[2] if own else v[3] for (f, _, n), v in stats.items() if f.endswith(file_end) and n == name)
+
+    total = cumulative("lerobot.py", "export_lerobot")
+    parts = {"read_and_resample_s": cumulative("prepare.py", "prepare"),
+             "retarget_s": cumulative("offline.py", "run_retargeter"),
+             "retarget_ik_qp_s": cumulative("solver.py", "_iterate"),
+             "physics_s": cumulative("reconstruct.py", "step"),
+             "physics_mj_step_s": sum(v[2] for (f, _, n), v in stats.items() if n.endswith("mj_step")),
+             "region_forces_s": cumulative("model.py", "region_forces"),
+             "dataset_write_s": cumulative("dataset.py", "add") + cumulative("dataset.py", "close")}
+    out = {"total_s": total, **parts}
+    out["share"] = {k.removesuffix("_s"): round(v / total, 3) for k, v in parts.items()}
+    return out
 
 
 def figure(root: Path, demo: Path, out: Path, frame: int | None = None) -> None:
@@ -104,6 +128,7 @@ def figure(root: Path, demo: Path, out: Path, frame: int | None = None) -> None:
     from t2r_toolkit.export.episode import episode_cameras
     from t2r_toolkit.export.render import FrameRenderer, with_cameras
     from t2r_toolkit.geometry import quat_to_matrix
+    from t2r_toolkit.hands.spec import MANO_BONES, MANO_TIPS
     from t2r_toolkit.sim.objects import scene_builder
     from t2r_toolkit.sim.scene import new_scene
 
@@ -132,10 +157,10 @@ def figure(root: Path, demo: Path, out: Path, frame: int | None = None) -> None:
     world = keypoints @ quat_to_matrix(wrist[3:]).T + wrist[:3]
     uv, _ = cameras[0].project(world)
     draw = ImageDraw.Draw(human)
-    for a, b in BONES:
+    for a, b in MANO_BONES:
         draw.line([tuple(uv[a]), tuple(uv[b])], fill=(235, 200, 160), width=2)
     touch = np.asarray(sample.get("provenance.human.touch") or [False] * 9)
-    for i, tip in enumerate(TIPS):
+    for i, tip in enumerate(MANO_TIPS):
         x, y = uv[tip]
         colour = (0, 230, 255) if touch[i] else (235, 200, 160)
         draw.ellipse([x - 4, y - 4, x + 4, y + 4], fill=colour, outline=(0, 0, 0) if touch[i] else None)
@@ -185,6 +210,7 @@ def main() -> None:
             result[way] = {"wall_s": summary(walls), "cpu_s": summary(cpus), "real_time_factor": summary(factors),
                            "real_time_factor_of_cpu": summary_.demo_seconds / float(np.median(cpus))}
         result["parts"] = parts(demo, spec, args.repeats)
+        result["profile_without_video"] = profile(demo, spec)
         if args.figure is not None:
             figure(Path(tmp) / "with_video_0", demo, args.figure)
         env = {**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
@@ -200,6 +226,9 @@ def main() -> None:
         print(f"{way}: {r['wall_s']['median']:.2f} s wall ({r['real_time_factor']['median']:.1f}x real time), "
               f"{r['cpu_s']['median']:.2f} s CPU ({r['real_time_factor_of_cpu']:.1f}x) for "
               f"{result['demo_seconds']:.1f} s of demonstration")
+    p = result["parts"]
+    print(f"parts: retarget {p['retarget_s']['median']:.2f} s, simulate {p['simulate_s']['median']:.2f} s, read "
+          f"{p['prepare_s']['median']:.2f} s; profile shares {result['profile_without_video']['share']}")
     print(f"load average {result['machine']['load_average_at_start']} -> {result['machine']['load_average_at_end']} "
           f"on {result['machine']['cores']} cores")
 

@@ -72,6 +72,7 @@ def describe(demo: Demo) -> dict[str, Any]:
         "streams": streams,
         "metadata_keys": sorted(demo.metadata),
         "attachments": {name: len(data) for name, data in demo.attachments.items()},
+        "foxglove_channels": {topic: {"schema": e.schema_name, "messages": len(e)} for topic, e in demo.encoded.items()},
         "contact_fractions": fractions,
         "contact_note": note,
     }
@@ -103,6 +104,9 @@ def info(file: Annotated[Path, typer.Argument(help="A demonstration file (.mcap)
     typer.echo(f"metadata: {', '.join(d['metadata_keys']) or '(none)'}")
     attachments = ", ".join(f"{n} ({size} B)" for n, size in d["attachments"].items())
     typer.echo(f"attachments: {attachments or '(none)'}")
+    if d["foxglove_channels"]:  # camera images (`t2r_toolkit.demo.images`)
+        typer.echo("foxglove channels: " + ", ".join(f"{topic} {c['messages']} ({c['schema']})"
+                                                     for topic, c in d["foxglove_channels"].items()))
     if d["contact_fractions"] is None:
         typer.echo(f"contacts: {d['contact_note']}")
     else:
