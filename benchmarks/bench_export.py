@@ -105,7 +105,7 @@ def profile(demo: Path, spec) -> dict:
              "retarget_s": cumulative("offline.py", "run_retargeter"),
              "retarget_ik_qp_s": cumulative("solver.py", "_iterate"),
              "physics_s": cumulative("reconstruct.py", "step"),
-             "physics_mj_step_s": sum(v[2] for (f, _, n), v in stats.items() if n.endswith("mj_step")),
+             "physics_mj_step_s": sum(v[2] for (f, _, n), v in stats.items() if "mj_step>" in n),
              "region_forces_s": cumulative("model.py", "region_forces"),
              "dataset_write_s": cumulative("dataset.py", "add") + cumulative("dataset.py", "close")}
     out = {"total_s": total, **parts}

@@ -32,10 +32,8 @@ def main() -> None:
 
     from t2r_toolkit.demo.images import camera_images
     from t2r_toolkit.demo.prepare import prepare
-    from t2r_toolkit.export.classical import ClassicalProcessor
     from t2r_toolkit.export.episode import episode_cameras, robot_episode
-    from t2r_toolkit.export.processing import CameraFrame
-    from t2r_toolkit.geometry import quat_to_matrix
+    from t2r_toolkit.export.processing import EpisodeProcessing
     from t2r_toolkit.plugins import get_plugins
     from t2r_toolkit.sim.objects import scene_builder
     from t2r_toolkit.synth import SynthConfig, synthesize
@@ -48,17 +46,13 @@ def main() -> None:
         prepared = prepare(demo, 30.0, touch=False)
         recorded = camera_images(prepared.raw)
         (camera,) = episode_cameras(prepared.meta, scene_builder(prepared.meta), 320, recorded)
-        nearest = recorded[camera.name].nearest(prepared.t)
-        processor = ClassicalProcessor()
+        episode = EpisodeProcessing("classical", {}, prepared, recorded[camera.name], camera)
+        processor = episode.processor
         pick = int(args.frame * prepared.frames)
         shown, times = {}, {"segment": [], "inpaint": [], "composite": []}
 
         def on_images(k: int, images: dict, masks: dict) -> None:
-            wrist = prepared.wrist[k]
-            frame = CameraFrame(index=k, t=float(prepared.t[k]), image=recorded[camera.name].rgb(int(nearest[k])),
-                                robot=images[camera.name], robot_mask=masks[camera.name], camera=camera,
-                                keypoints_world=prepared.keypoints[k] @ quat_to_matrix(wrist[3:]).T + wrist[:3],
-                                object_pose=prepared.object_pose[k])
+            frame = episode.frame(k, images[camera.name], masks[camera.name])
             t0 = time.perf_counter()
             mask = processor.segment(frame)
             t1 = time.perf_counter()

@@ -40,7 +40,7 @@ def require_messages() -> Any:
 def stamp(t_s: float) -> Any:
     """A ``foxglove.messages.Timestamp`` of ``t_s`` [s] since the epoch (whole nanoseconds; NaN or < 0: 0)."""
     messages = require_messages()
-    ns = int(round(t_s * 1e9)) if math.isfinite(t_s) and t_s > 0 else 0
+    ns = round(t_s * 1e9) if math.isfinite(t_s) and t_s > 0 else 0
     return messages.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
 
 

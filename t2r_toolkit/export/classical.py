@@ -40,10 +40,10 @@ def hand_mask(camera: Camera, keypoints_world: np.ndarray, *, finger_radius_m: f
         cv2.fillPoly(mask, [px[palm].reshape(-1, 1, 2).astype(np.int32)], 255, lineType=cv2.LINE_8, shift=2)
         # the palm's outline as thick as its bones, so the polygon's edge is grown like them
         cv2.polylines(mask, [px[palm].reshape(-1, 1, 2).astype(np.int32)], True, 255,
-                      thickness=max(1, int(round(2 * radius[palm].mean()))), shift=2)
+                      thickness=max(1, round(2 * radius[palm].mean())), shift=2)
     for a, b in MANO_BONES:
         if ok[a] and ok[b]:
-            thickness = max(1, int(round(radius[a] + radius[b])))  # a capsule's width, both ends' mean
+            thickness = max(1, round(radius[a] + radius[b]))  # a capsule's width, both ends' mean
             cv2.line(mask, tuple(int(v) for v in px[a]), tuple(int(v) for v in px[b]), 255, thickness,
                      lineType=cv2.LINE_8, shift=2)
     return mask > 0

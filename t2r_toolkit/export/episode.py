@@ -163,8 +163,9 @@ def robot_episode(prepared: PreparedDemo, spec: HandSpec, *, retargeter: str = "
     try:
         rec.reset(ref.q[0], ref.q_base[0], poses[0])
         dts = np.diff(prepared.t)
+        contact = None  # the last step's: its region forces are frame k's
         for k in range(T):
-            state[k], forces, env[k] = _state(rec, None if k == 0 else contact.forces)
+            state[k], forces, env[k] = _state(rec, None if contact is None else contact.forces)
             tactile[k] = np.concatenate([forces, forces >= threshold])
             action[k] = np.concatenate([ref.q[k], ref.base_pose[k]])
             if on_state is not None:

@@ -179,7 +179,7 @@ def export_foxglove(demo: str | Path, spec: HandSpec, out: str | Path, options: 
             for i, t in enumerate(cam.t):
                 if t0 <= t <= t1:
                     msg = cam.stream.decode(i)
-                    when = int(round(t * 1e9))
+                    when = round(t * 1e9)
                     log_message(f"/camera/{name}/image", m.CompressedImage(
                         timestamp=stamp(t), frame_id=msg.frame_id, data=msg.data, format=msg.format), when)
                     if calib is not None and cam.intrinsics is not None:

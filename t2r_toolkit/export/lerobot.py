@@ -187,7 +187,12 @@ def _export_one(item: _Planned, spec: HandSpec, options: ExportOptions, writer: 
                 encoders[name].write(rgb)
                 stats[name].add(rgb)
 
-        processing = _Processing(item, options) if item.recorded is not None else None
+        processing = None
+        if item.recorded is not None:
+            from t2r_toolkit.export.processing import EpisodeProcessing
+
+            processing = EpisodeProcessing(options.processor, options.processor_options, item.prepared,
+                                           item.recorded, item.cameras[0])
 
         def on_images(k: int, images: dict, masks: dict | None) -> None:
             for name, rgb in images.items():
@@ -207,47 +212,3 @@ def _export_one(item: _Planned, spec: HandSpec, options: ExportOptions, writer: 
     info = {"stats": {IMAGE_PREFIX + n: s.stats() for n, s in stats.items()},
             "video": {IMAGE_PREFIX + n: v.info for n, v in encoders.items()}}
     return episode, files, info
-
-
-class _Processing:
-    """One episode's camera frames through the frame processor (`t2r_toolkit.export.processing`)."""
-
-    def __init__(self, item: _Planned, options: ExportOptions):
-        from t2r_toolkit.export.processing import build_processor
-
-        self.item, self.name = item, options.processor
-        self.processor = build_processor(options.processor, **options.processor_options)
-        self.camera = item.cameras[0]
-        self.shape = (self.camera.height, self.camera.width, 3)
-        self.nearest = item.recorded.nearest(item.prepared.t)
-        self.returned = 0
-
-    def process(self, k: int, robot, mask) -> list:
-        import numpy as np
-
-        from t2r_toolkit.export.processing import CameraFrame, check_outputs
-        from t2r_toolkit.geometry import quat_to_matrix
-
-        p = self.item.prepared
-        image = self.item.recorded.rgb(int(self.nearest[k]))
-        if image.shape != self.shape:
-            from t2r_toolkit.sensors.camera import require_cv2
-
-            cv2 = require_cv2()
-            image = cv2.resize(image, (self.camera.width, self.camera.height), interpolation=cv2.INTER_AREA)
-        wrist = p.wrist[k]
-        keypoints = p.keypoints[k] @ quat_to_matrix(wrist[3:]).T + wrist[:3]
-        frame = CameraFrame(index=k, t=float(p.t[k]), image=image, robot=robot, robot_mask=mask, camera=self.camera,
-                            keypoints_world=keypoints, object_pose=np.asarray(p.object_pose[k]))
-        out = check_outputs(self.name, self.processor.process(frame), self.shape)
-        self.returned += len(out)
-        return out
-
-    def finish(self, frames: int) -> list:
-        from t2r_toolkit.export.processing import ProcessorError, check_outputs
-
-        out = check_outputs(self.name, self.processor.finish(), self.shape)
-        if self.returned + len(out) != frames:
-            raise ProcessorError(f"{self.item.path}: frame processor {self.name!r} returned "
-                                 f"{self.returned + len(out)} frames for the episode's {frames}")
-        return out

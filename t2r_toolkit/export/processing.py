@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from t2r_toolkit.errors import T2RError
+from t2r_toolkit.geometry import quat_to_matrix
 from t2r_toolkit.tasks.camera import Camera
 
 
@@ -115,3 +116,42 @@ def check_outputs(name: str, outputs: list[np.ndarray], shape: tuple[int, int, i
                                  f"expected uint8 {shape}")
         checked.append(arr)
     return checked
+
+
+class EpisodeProcessing:
+    """One episode's frames through the processor ``name``: for export frame ``k`` (at ``prepared.t[k]``), the
+    recorded image nearest in time (``recorded``: `t2r_toolkit.demo.images.CameraImages`, resized to ``camera``),
+    with the rendered robot and its mask, and the tracked hand and object of that frame."""
+
+    def __init__(self, name: str, options: dict, prepared, recorded, camera: Camera):
+        self.name, self.prepared, self.recorded, self.camera = name, prepared, recorded, camera
+        self.processor = build_processor(name, **options)
+        self.shape = (camera.height, camera.width, 3)
+        self.nearest = recorded.nearest(prepared.t)
+        self.returned = 0
+
+    def frame(self, k: int, robot: np.ndarray, robot_mask: np.ndarray) -> CameraFrame:
+        p = self.prepared
+        image = self.recorded.rgb(int(self.nearest[k]))
+        if image.shape != self.shape:
+            from t2r_toolkit.sensors.camera import require_cv2
+
+            cv2 = require_cv2()
+            image = cv2.resize(image, (self.camera.width, self.camera.height), interpolation=cv2.INTER_AREA)
+        wrist = p.wrist[k]
+        return CameraFrame(index=k, t=float(p.t[k]), image=image, robot=robot, robot_mask=robot_mask,
+                           camera=self.camera, keypoints_world=p.keypoints[k] @ quat_to_matrix(wrist[3:]).T + wrist[:3],
+                           object_pose=np.asarray(p.object_pose[k]))
+
+    def process(self, k: int, robot: np.ndarray, robot_mask: np.ndarray) -> list[np.ndarray]:
+        out = check_outputs(self.name, self.processor.process(self.frame(k, robot, robot_mask)), self.shape)
+        self.returned += len(out)
+        return out
+
+    def finish(self, frames: int) -> list[np.ndarray]:
+        """The processor's last frames; a `ProcessorError` unless the episode got exactly ``frames``."""
+        out = check_outputs(self.name, self.processor.finish(), self.shape)
+        if self.returned + len(out) != frames:
+            raise ProcessorError(f"{self.prepared.meta.source}: frame processor {self.name!r} returned "
+                                 f"{self.returned + len(out)} frames for the episode's {frames}")
+        return out

@@ -147,7 +147,7 @@ def test_the_synthetic_camera_films_the_hand_it_records(camera_demo):
         uv, depth = camera.project(world)
         skin = skin_mask(cam.rgb(i))
         assert (depth > 0).all()
-        near = [skin[max(0, int(round(v)) - 4):int(round(v)) + 5, max(0, int(round(u)) - 4):int(round(u)) + 5].any()
+        near = [skin[max(0, round(v) - 4):round(v) + 5, max(0, round(u) - 4):round(u) + 5].any()
                 for u, v in uv]
         assert np.mean(near) >= 0.6, f"image {i}: skin at {sum(near)} of 21 keypoints"  # some hidden by the cube
         vs, us = np.nonzero(skin)
