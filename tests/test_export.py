@@ -202,7 +202,7 @@ def test_bad_inputs_give_one_line(demos, dataset, spec, tmp_path):
     cases = [
         (["missing.mcap", "--out", str(out)], "error: missing.mcap: no such demonstration file"),
         ([str(demos[0]), "--retargeter", "wobbly", "--out", str(out)],
-         "error: no retargeter named 'wobbly'; registered: kinematic, kinematic:contact, teacher:RUN"),
+         "error: no retargeter named 'wobbly'; registered: kinematic, kinematic:contact, student, student:RUN, teacher:RUN"),
         ([str(demos[0]), "--out", str(dataset)],
          f"error: {dataset}: a dataset is already there; pass --append to add episodes to it, or choose another --out"),
     ]
