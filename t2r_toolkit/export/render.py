@@ -49,23 +49,29 @@ def with_cameras(build: Callable, cameras: Sequence[Camera], *, msaa_samples: in
 
     def build_with_cameras(scene: mujoco.MjSpec):
         instance = build(scene)
-        for cam in cameras:
-            R = cam.T_world_cam[:3, :3] @ CV_TO_MJ
-            w, h = cam.width, cam.height
-            # MuJoCo's principal point is the offset of the image centre from it, in pixel-corner coordinates
-            scene.worldbody.add_camera(name=CAMERA_PREFIX + cam.name, pos=cam.T_world_cam[:3, 3].tolist(),
-                                       quat=quat_from_matrix(R).tolist(), resolution=[w, h],
-                                       sensor_size=[w * 1e-5, h * 1e-5], focal_pixel=[cam.fx, cam.fy],
-                                       principal_pixel=[w / 2 - cam.cx - 0.5, h / 2 - cam.cy - 0.5])
-        scene.worldbody.add_light(name=CAMERA_PREFIX + "key", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-                                  pos=[-0.6, 0.3, 1.5], dir=[0.4, -0.2, -1.0],
-                                  diffuse=[0.6, 0.6, 0.6], specular=[0.1, 0.1, 0.1], castshadow=False)
-        scene.visual.global_.offwidth = max([scene.visual.global_.offwidth] + [c.width for c in cameras])
-        scene.visual.global_.offheight = max([scene.visual.global_.offheight] + [c.height for c in cameras])
-        scene.visual.quality.offsamples = msaa_samples
+        add_cameras(scene, cameras, msaa_samples=msaa_samples)
         return instance
 
     return build_with_cameras
+
+
+def add_cameras(scene: mujoco.MjSpec, cameras: Sequence[Camera], *, msaa_samples: int = 0) -> None:
+    """Add ``cameras`` (named `CAMERA_PREFIX` + name), a key light and a large enough offscreen buffer to a scene
+    before it is compiled (see `with_cameras`)."""
+    for cam in cameras:
+        R = cam.T_world_cam[:3, :3] @ CV_TO_MJ
+        w, h = cam.width, cam.height
+        # MuJoCo's principal point is the offset of the image centre from it, in pixel-corner coordinates
+        scene.worldbody.add_camera(name=CAMERA_PREFIX + cam.name, pos=cam.T_world_cam[:3, 3].tolist(),
+                                   quat=quat_from_matrix(R).tolist(), resolution=[w, h],
+                                   sensor_size=[w * 1e-5, h * 1e-5], focal_pixel=[cam.fx, cam.fy],
+                                   principal_pixel=[w / 2 - cam.cx - 0.5, h / 2 - cam.cy - 0.5])
+    scene.worldbody.add_light(name=CAMERA_PREFIX + "key", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                              pos=[-0.6, 0.3, 1.5], dir=[0.4, -0.2, -1.0],
+                              diffuse=[0.6, 0.6, 0.6], specular=[0.1, 0.1, 0.1], castshadow=False)
+    scene.visual.global_.offwidth = max([scene.visual.global_.offwidth] + [c.width for c in cameras])
+    scene.visual.global_.offheight = max([scene.visual.global_.offheight] + [c.height for c in cameras])
+    scene.visual.quality.offsamples = msaa_samples
 
 
 class TryOSMesa(RenderError):
@@ -157,6 +163,37 @@ class FrameRenderer:
             rgb = np.empty((cam.height, cam.width, 3), np.uint8)
             mujoco.mjr_readPixels(rgb, None, rect, self._mjr)
             out[cam.name] = np.flipud(rgb).copy()
+        return out
+
+    def masks(self, data: mujoco.MjData, geoms: np.ndarray) -> dict[str, np.ndarray]:
+        """{camera name: (height, width) bool} where one of ``geoms`` (ids) is the nearest surface: a segmentation
+        render (each geom drawn in its own flat colour), so what occludes them is left out."""
+        self.context.make_current()
+        flags = self._scene.flags
+        wanted = np.zeros(self.model.ngeom + 1, bool)
+        wanted[np.asarray(geoms, int)] = True
+        out = {}
+        flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = True
+        try:
+            for cam in self.cameras:
+                mujoco.mjv_updateScene(self.model, data, self._option, None, self._cams[cam.name],
+                                       mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+                rect = mujoco.MjrRect(0, 0, cam.width, cam.height)
+                mujoco.mjr_render(rect, self._scene, self._mjr)
+                rgb = np.empty((cam.height, cam.width, 3), np.uint8)
+                mujoco.mjr_readPixels(rgb, None, rect, self._mjr)
+                c = rgb.astype(np.int64)
+                seg = c[..., 0] + 256 * c[..., 1] + 65536 * c[..., 2] - 1  # -1: background
+                n = self._scene.ngeom
+                objid = np.full(n + 1, self.model.ngeom, np.int64)  # the last slot: nothing wanted
+                for i in range(n):
+                    g = self._scene.geoms[i]
+                    if g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
+                        objid[i] = g.objid
+                seg = np.where((seg >= 0) & (seg < n), seg, n)
+                out[cam.name] = np.flipud(wanted[objid[seg]]).copy()
+        finally:
+            flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = False
         return out
 
     def close(self) -> None:
