@@ -31,7 +31,8 @@ from t2r_toolkit.jsonio import dumps
 
 ROOT = Path(__file__).resolve().parents[1]
 METRICS = ("object_error_pct", "f1_pct", "completion_pct", "retarget_ms")
-VARIANTS = {"student": [], "no_geometry": ["--no-geometry"], "no_contact_head": ["--no-contact-head"]}
+VARIANTS = {"student": [], "no_geometry": ["--no-geometry"], "no_contact_head": ["--no-contact-head"],
+            "finetune_geometry": ["--finetune-geometry"]}
 
 
 def t2r(*args: str) -> subprocess.CompletedProcess:
@@ -120,7 +121,7 @@ def main() -> None:
     first = train(args.runs, args.teachers, "student", [], args.seeds[0], args.preset)
     data = first / "student_data.npz"
     jobs = [("student", [], seed) for seed in args.seeds[1:]] + \
-        [(name, VARIANTS[name], args.seeds[0]) for name in ("no_geometry", "no_contact_head")]
+        [(name, VARIANTS[name], args.seeds[0]) for name in ("no_geometry", "no_contact_head", "finetune_geometry")]
     with ThreadPoolExecutor(args.jobs) as pool:
         done = list(pool.map(lambda j: (j[0], train(args.runs, args.teachers, *j, args.preset, data)), jobs))
     students: dict[str, list[Path]] = {name: [] for name in VARIANTS}

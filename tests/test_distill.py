@@ -206,3 +206,22 @@ def test_another_seed_trains_on_the_same_data(student, fleet, tmp_path):
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["data_from"]["path"] == str(run / "student_data.npz") and manifest["settings"]["seed"] == 1
     assert (out / "student_data.npz").read_bytes() == (run / "student_data.npz").read_bytes()
+
+
+def test_the_shipped_leap_student_runs_and_is_not_the_default(fleet):
+    from t2r_toolkit.demo.prepare import prepare
+    from t2r_toolkit.distill.retargeter import shipped_student
+    from t2r_toolkit.retarget import DEFAULT, default_for
+    from t2r_toolkit.retarget.offline import run_retargeter
+    from t2r_toolkit.retarget.registry import build_retargeter
+    from t2r_toolkit.sim.objects import scene_builder, task_object_geometry
+
+    spec = leap()
+    path = shipped_student(spec)
+    assert path is not None and path.stat().st_size < 2_000_000
+    side = json.loads(path.with_suffix(".json").read_text())
+    assert side["default"] is False and default_for(spec) == DEFAULT == "kinematic:contact"
+    demo = prepare(fleet / "demos" / "test" / "pick_cube_3.mcap", 30.0, touch=True)
+    student = build_retargeter("student", spec, geometry=task_object_geometry(scene_builder(demo.meta), "cube"))
+    out = run_retargeter(student, demo)
+    assert out.q.shape == (demo.frames, spec.dof) and np.isfinite(out.q).all() and np.isfinite(out.q_base).all()
