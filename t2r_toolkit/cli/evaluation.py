@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from t2r_toolkit.cli.hands import ALLOW_OUTSIDE_HELP, get_hand_spec
 from t2r_toolkit.cli.output import emit_json, stdout_to_stderr, table
 
 
@@ -17,7 +18,9 @@ def _fmt(x, digits: int = 1) -> str:
 
 def eval_command(
     demos: Annotated[list[Path], typer.Argument(help="Demonstration files (.mcap).")],
-    hand: Annotated[str, typer.Option("--hand", help="Hand name or alias.")] = "leap",
+    hand: Annotated[str, typer.Option("--hand", help="Registered hand name or alias, or a hand file (.toml).")]
+    = "leap",
+    allow_outside: Annotated[bool, typer.Option("--allow-outside", help=ALLOW_OUTSIDE_HELP)] = False,
     retargeter: Annotated[str | None, typer.Option("--retargeter", help="kinematic:contact (object-aware: tips the "
                                             "human holds on the object are put on it), kinematic (the hand motion "
                                             "alone), student (the hand's shipped one), student:RUN, "
@@ -41,13 +44,12 @@ def eval_command(
     from t2r_toolkit.errors import T2RError
     from t2r_toolkit.eval.evaluate import evaluate_demo, summary_rows
     from t2r_toolkit.jsonio import write_json
-    from t2r_toolkit.plugins import get_plugins
 
     if mode not in ("tracked", "free"):
         raise T2RError(f"--mode {mode!r}: expected tracked or free")
     if plot and out is None:
         raise T2RError("--plot needs --out DIR to write the PNGs into")
-    spec = get_plugins().hands.get(hand)
+    spec = get_hand_spec(hand, allow_outside=allow_outside)
     if retargeter is None:
         from t2r_toolkit.retarget import default_for
 

@@ -21,14 +21,10 @@ ALLOW_OUTSIDE_HELP = "Let a hand file given by path read a model (and meshes, in
 
 
 def get_hand_spec(name_or_path: str, *, allow_outside: bool = False) -> HandSpec:
-    """A registered hand by name or alias, or a hand file by path (its model inside its folder unless
-    ``allow_outside``)."""
-    from t2r_toolkit.hands.spec import load_hand_spec
+    """A registered hand by name or alias, or a hand file by path (`t2r_toolkit.hands.spec.find_hand`)."""
+    from t2r_toolkit.hands.spec import find_hand
 
-    path = Path(name_or_path)
-    if path.suffix == ".toml" or path.is_file():
-        return load_hand_spec(path, allow_outside=allow_outside)
-    return get_plugins().hands.get(name_or_path)
+    return find_hand(name_or_path, allow_outside=allow_outside)
 
 
 @app.command("list")

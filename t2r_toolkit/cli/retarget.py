@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from t2r_toolkit.cli.hands import ALLOW_OUTSIDE_HELP
 from t2r_toolkit.errors import T2RError
 
 if TYPE_CHECKING:
@@ -59,6 +60,7 @@ def check_out(out: Path) -> None:
 def retarget(
     demo: Annotated[Path | None, typer.Argument(help="Demonstration (.mcap) with /human/keypoints and /human/wrist.")] = None,
     hand: Annotated[str, typer.Option("--hand", help="Registered hand name or alias, or a hand file (.toml).")] = ...,
+    allow_outside: Annotated[bool, typer.Option("--allow-outside", help=ALLOW_OUTSIDE_HELP)] = False,
     out: Annotated[Path, typer.Option("--out", help=".npy: the (T, dof) joint targets; .npz: q, base_pose, q_base, t, "
                                       "status, held, error_m, ms, joints.")] = ...,
     keypoints: Annotated[Path | None, typer.Option("--keypoints", help="(T, 21, 3) MANO keypoints (.npy) in the "
@@ -94,7 +96,7 @@ def retarget(
     if unit not in UNITS:
         raise T2RError(f"--unit must be one of {', '.join(UNITS)}, got {unit!r}")
     check_out(out)
-    spec = get_hand_spec(hand)
+    spec = get_hand_spec(hand, allow_outside=allow_outside)
     if retargeter is not None:
         ik_options = (scale is not None, fixed_wrist, no_collision, no_pinch, lowpass is not None,
                       tip_offset != "origin", tips_only)

@@ -29,6 +29,7 @@ from t2r_toolkit.collect.recorder import Recorder, check_folder
 from t2r_toolkit.collect.sources import LiveTouch, Source, pose_at
 from t2r_toolkit.collect.state import HandView, LiveState, Timings
 from t2r_toolkit.errors import T2RError
+from t2r_toolkit.hands.spec import find_hand
 from t2r_toolkit.retarget.registry import build_retargeter, retargeter_needs
 from t2r_toolkit.retarget.remote import RemoteRetargeter
 from t2r_toolkit.sensors.base import Driver, open_driver, parse_uri, split_query
@@ -48,8 +49,6 @@ class Collector(EpisodeControl):
     `t2r_toolkit.collect_view.CollectView.factory`; None runs headless."""
 
     def __init__(self, options: CollectOptions, *, viewer_factory: Callable[[Collector], Any] | None = None):
-        from t2r_toolkit.plugins import get_plugins
-
         if not options.rate_hz > 0:
             raise T2RError(f"--rate must be positive, got {options.rate_hz}")
         if not options.hands:
@@ -59,8 +58,7 @@ class Collector(EpisodeControl):
         self.options = opt = options
         self.period = 1.0 / opt.rate_hz
         self.retarget_budget = 0.5 * self.period if opt.retarget_budget_s is None else opt.retarget_budget_s
-        plugins = get_plugins()
-        specs = [plugins.hands.get(name) for name in opt.hands]
+        specs = [find_hand(name, allow_outside=opt.allow_outside) for name in opt.hands]
         sides = {s.side for s in specs}
         if len(sides) > 1:
             raise T2RError(f"the hands {', '.join(s.name for s in specs)} are of different sides; one person "
@@ -80,7 +78,8 @@ class Collector(EpisodeControl):
                 else None
             processes = opt.retarget_processes if opt.retarget_processes is not None else len(specs) > 1
             if processes:  # started together, then waited for: each imports the toolkit and builds its IK
-                retargeters = [RemoteRetargeter(opt.retargeter, name, geometry=geometry) for name in opt.hands]
+                retargeters = [RemoteRetargeter(opt.retargeter, name, geometry=geometry, allow_outside=opt.allow_outside)
+                               for name in opt.hands]
                 try:
                     for r in retargeters:
                         r.wait_ready(60.0)

@@ -30,6 +30,9 @@ class CollectOptions:
     """What `Collector` runs. Times in seconds, rates in Hz."""
 
     hands: tuple[str, ...] = ("leap",)
+    """Registered hand names or aliases, or hand files (.toml)."""
+    allow_outside: bool = False
+    """A hand file may read its model (meshes, includes) outside its own folder (``--allow-outside``)."""
     sources: tuple[str | Driver, ...] = (DEFAULT_SOURCE,)
     """Driver URIs (or opened-or-not `Driver` objects); ``replay:`` sources are restamped to the live clock."""
     retargeter: str = DEFAULT_RETARGETER

@@ -249,6 +249,17 @@ def load_hand_spec(path: Path | str, *, allow_outside: bool = False) -> HandSpec
     return parse_hand_spec(read_toml(path, "hand file"), path, allow_outside=allow_outside)
 
 
+def find_hand(name_or_path: str, *, allow_outside: bool = False) -> HandSpec:
+    """A registered hand by name or alias, or a hand file by path (a ``.toml`` name, or an existing file): its
+    model and the files it reads inside the file's folder unless ``allow_outside`` (``--allow-outside``)."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.is_file():
+        return load_hand_spec(path, allow_outside=allow_outside)
+    from t2r_toolkit.plugins import get_plugins
+
+    return get_plugins().hands.get(name_or_path)
+
+
 def parse_hand_spec(raw: dict, path: Path | str, *, allow_outside: bool = False) -> HandSpec:
     spec = validate(HandSpec, raw, path)
     spec._file = Path(path).resolve()

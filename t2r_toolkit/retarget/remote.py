@@ -26,15 +26,16 @@ class RemoteRetargeter:
         remote.close()
     """
 
-    def __init__(self, retargeter: str, hand: str, *, geometry: ObjectGeometry | None = None):
-        from t2r_toolkit.plugins import get_plugins
+    def __init__(self, retargeter: str, hand: str, *, geometry: ObjectGeometry | None = None,
+                 allow_outside: bool = False):
+        from t2r_toolkit.hands.spec import find_hand
         from t2r_toolkit.retarget.registry import retargeter_needs
 
-        self.spec = get_plugins().hands.get(hand)
+        self.spec = find_hand(hand, allow_outside=allow_outside)
         self.needs = retargeter_needs(retargeter)
         ctx = multiprocessing.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(target=_serve_retargeter, args=(child, retargeter, hand, geometry),
+        self._process = ctx.Process(target=_serve_retargeter, args=(child, retargeter, hand, geometry, allow_outside),
                                     name=f"t2r retarget {hand}", daemon=True)
         self._process.start()
         child.close()
@@ -76,13 +77,13 @@ class RemoteRetargeter:
         self._conn.close()
 
 
-def _serve_retargeter(conn, name: str, hand: str, geometry: ObjectGeometry | None) -> None:
+def _serve_retargeter(conn, name: str, hand: str, geometry: ObjectGeometry | None, allow_outside: bool) -> None:
     """The body of a `RemoteRetargeter` process: build the retargeter, then answer observations until told to stop."""
     try:
-        from t2r_toolkit.plugins import get_plugins
+        from t2r_toolkit.hands.spec import find_hand
         from t2r_toolkit.retarget.registry import build_retargeter
 
-        retargeter = build_retargeter(name, get_plugins().hands.get(hand), geometry=geometry, live=True)
+        retargeter = build_retargeter(name, find_hand(hand, allow_outside=allow_outside), geometry=geometry, live=True)
     except Exception as exc:  # noqa: BLE001 - handed to the parent
         conn.send((False, _picklable(exc)))
         return
