@@ -65,9 +65,9 @@ def tip_surface_points(model: mujoco.MjModel, data: mujoco.MjData, frames: list[
     return out
 
 
-def add_object(mj: mujoco.MjSpec, obstacle: mujoco.MjSpec | str | Path) -> mujoco.MjsBody:
+def add_object(mj: mujoco.MjSpec, obstacle: mujoco.MjSpec | str | Path, name: str = OBJECT_BODY) -> mujoco.MjsBody:
     """Copy the rigid geoms of ``obstacle`` (an MjSpec or MJCF path; its first body is the object frame) into a
-    mocap body ``t2r_object`` of ``mj``."""
+    mocap body ``name`` of ``mj``."""
     src = mujoco.MjSpec.from_file(str(obstacle)) if isinstance(obstacle, (str, Path)) else obstacle
     try:
         model = src.compile()
@@ -77,7 +77,7 @@ def add_object(mj: mujoco.MjSpec, obstacle: mujoco.MjSpec | str | Path) -> mujoc
         raise T2RError("the object model has no body: put its geoms in a body (the object frame)")
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    body = mj.worldbody.add_body(name=OBJECT_BODY, mocap=True)
+    body = mj.worldbody.add_body(name=name, mocap=True)
     geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0 and is_collision_geom(model, g)]
     copy_geoms(mj, body, model, data, geoms, body_matrix(data, 1))
     return body
@@ -128,3 +128,13 @@ class ObjectSurface:
             away = point - d.geom_xpos[g]
         normal = away / max(float(np.linalg.norm(away)), 1e-12)
         return surface, dist, (normal if dist >= 0 else -normal)
+
+    def ray(self, origin: np.ndarray, direction: np.ndarray) -> float | None:
+        """Distance [m] from ``origin`` (3,) along the unit ``direction`` (3,) to the first surface it meets (object
+        frame), or None when it meets none."""
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        geom = np.zeros(1, np.int32)
+        dist = mujoco.mj_ray(m, d, np.asarray(origin, float), np.asarray(direction, float), None, 1,
+                             self._probe_body, geom)
+        return None if dist < 0 else float(dist)

@@ -18,6 +18,8 @@ from t2r_toolkit.geometry import body_matrix, invert
 
 OBJECT_BODY = "t2r_object"
 """The body that holds an object cut from a scene (its frame is the object frame)."""
+FIXTURE_BODY = "t2r_fixtures"
+"""The body that holds a scene's static fixtures (table, board, cabinet); its frame is the world frame."""
 
 
 def is_collision_geom(model: mujoco.MjModel, g: int) -> bool:
@@ -36,28 +38,47 @@ def scene_builder(meta: DemoMetadata) -> Callable:
 
 def scene_object(build: Callable):
     """The object of the task scene that ``build(scene)`` adds (see `scene_builder`), alone, as a `mujoco.MjSpec`."""
+    return _scene_parts(build)[0]
+
+
+def _scene_parts(build: Callable) -> tuple[mujoco.MjSpec, mujoco.MjSpec | None]:
+    """The object of ``build``'s scene alone (object frame), and its static fixtures in one body at the world frame
+    (None when the task names none)."""
     scene = mujoco.MjSpec()
     instance = build(scene)
     model = scene.compile()
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    return object_spec(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, instance.object_body))
+    obj = object_spec(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, instance.object_body))
+    geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name) for name in instance.fixture_geoms]
+    geoms = [g for g in geoms if g >= 0 and is_collision_geom(model, g)]
+    if not geoms:
+        return obj, None
+    fixtures = mujoco.MjSpec()
+    copy_geoms(fixtures, fixtures.worldbody.add_body(name=FIXTURE_BODY), model, data, geoms, np.eye(4))
+    return obj, fixtures
 
 
 @dataclass(frozen=True)
 class ObjectGeometry:
     """The manipulated object alone: its collision geoms in one body whose frame is the object frame (what
-    `Observation.object_pose` places), as MJCF text so that it crosses process boundaries."""
+    `Observation.object_pose` places), and the scene's static fixtures (the table, a board, a cabinet: what the hand
+    must keep clear of) in one body at the world frame, as MJCF text so that they cross process boundaries."""
 
     name: str
     xml: str
+    fixtures_xml: str | None = None
 
     @classmethod
-    def from_spec(cls, name: str, spec: mujoco.MjSpec) -> ObjectGeometry:
-        return cls(name, spec.to_xml())
+    def from_spec(cls, name: str, spec: mujoco.MjSpec, fixtures: mujoco.MjSpec | None = None) -> ObjectGeometry:
+        return cls(name, spec.to_xml(), None if fixtures is None else fixtures.to_xml())
 
     def mjspec(self) -> mujoco.MjSpec:
         return mujoco.MjSpec.from_string(self.xml)
+
+    def fixtures(self) -> mujoco.MjSpec | None:
+        """The scene's static fixtures (world frame), or None."""
+        return None if self.fixtures_xml is None else mujoco.MjSpec.from_string(self.fixtures_xml)
 
     def surface_points(self, count: int, *, seed: int = 0) -> np.ndarray:
         """(count, 3) [m] points sampled uniformly on the object's surface, in the object frame."""
@@ -106,8 +127,9 @@ def _geom_mesh(model, data, g: int):
 
 
 def task_object_geometry(build: Callable, name: str = "object"):
-    """The object of ``build``'s scene as the `ObjectGeometry` a retargeter that needs it is built with."""
-    return ObjectGeometry.from_spec(name, scene_object(build))
+    """The object (and the fixtures) of ``build``'s scene as the `ObjectGeometry` a retargeter that needs it is built
+    with."""
+    return ObjectGeometry.from_spec(name, *_scene_parts(build))
 
 
 def object_spec(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> mujoco.MjSpec:
