@@ -402,12 +402,20 @@ def test_object_surface_gives_nearest_points_distances_and_normals():
 def test_contact_targets_put_a_touching_fingertip_into_the_object_at_the_humans_contact():
     spec = get_plugins().hands.get("leap")
     kp = human_keypoints((0.5, 0.5, 0.2, 0.2, 0.2))
-    half, gap, side = 0.012, 0.005, np.array([-1.0, 0.0, 0.0])
-    centre = kp[8] + side * (half + gap)  # the human index tip 5 mm off a face of the box (a reachable one)
-    obj = matrix_to_pose(pose_to_matrix([*centre, 1, 0, 0, 0]))
+    half, gap = 0.012, 0.005
+    side = (kp[8] - kp[7]) / np.linalg.norm(kp[8] - kp[7])  # the human index points at a face of the box, 5 mm off
+    centre = kp[8] + side * (half + gap)
+    x = side
+    y = np.cross([0.0, 0.0, 1.0], x)
+    y /= np.linalg.norm(y)
+    R = np.column_stack([x, y, np.cross(x, y)])  # the box's -x face towards the tip
+    T_obj = np.eye(4)
+    T_obj[:3, :3], T_obj[:3, 3] = R, centre
+    obj = matrix_to_pose(T_obj)
     plain = KinematicRetargeter(spec, RetargetOptions(wrist="fixed", tip_offset="surface", lowpass_cutoff_hz=0))
     opts = RetargetOptions(wrist="fixed", tip_offset="surface", lowpass_cutoff_hz=0, contact_targets=True)
-    r = KinematicRetargeter(spec, opts, obstacle=_box_object((half,) * 3))
+    box = _box_object((half,) * 3)
+    r = KinematicRetargeter(spec, opts, obstacle=box)
     for k in range(10):
         plain.push(frame(kp, t=k / 30))
         target = r.push(frame(kp, t=k / 30, object_pose=obj))
@@ -417,7 +425,19 @@ def test_contact_targets_put_a_touching_fingertip_into_the_object_at_the_humans_
     goal_ik = ref.T_ik_wrist0[:3, :3] @ goal + ref.T_ik_wrist0[:3, 3]
     np.testing.assert_allclose(ref._targets[index], goal_ik, atol=1e-6)
     assert "contact:index" in target.flags
-    assert np.linalg.norm(ref.keypoint_positions()[index] - goal_ik) < 0.002  # reached: the finger may enter
+    # the fingertip's link goes in (pressed: a position-controlled finger pushes on the face) ...
+    surface, T_ik_obj = ObjectSurface(box), ref.T_ik_wrist0 @ T_obj
+    tip_obj = invert(T_ik_obj) @ np.r_[ref.keypoint_positions()[index], 1.0]
+    assert surface.nearest(tip_obj[:3], 0.05)[1] < -0.003
+    assert np.linalg.norm(ref.keypoint_positions()[index] - goal_ik) < 0.008
+    # ... the rest of the hand keeps out of the object (a held object would shove a finger caught in it)
+    data = ref.configuration.data
+    mujoco.mj_kinematics(ref.model, data)
+    last = set(ref._last_links["index"].tolist())
+    objects = ref._object_geoms.tolist()
+    pairs = np.array([(g, o) for g in range(ref.model.ngeom) if ref.model.geom_contype[g] and g not in last
+                      and g not in objects for o in objects])
+    assert penetration_depths(ref.model, data, pairs).max() < 1e-3
     # the plain reference scales the same tip 1.25x about the wrist: centimetres from the object
     assert np.linalg.norm(plain.reference.keypoint_positions()[index] - goal_ik) > 0.02
     far = [row for row, human, _ in ref._contact_rows if human in (16, 20)]

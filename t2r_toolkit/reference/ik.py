@@ -3,7 +3,8 @@
 Works for any hand file, driven only by its declarations: one position target per declared keypoint
 correspondence (weighted), the wrist as a 6-DoF task on the floating base through the hand's mount,
 a posture task, joint limits, and velocity-damper limits that keep different fingers (and fingers and
-palm, and the hand and an optional object) apart. Every frame is warm-started from the last solution.
+palm, the hand and an optional object, the hand and the scene's fixtures) apart. Every frame is warm-started from
+the last solution.
 
 Frames (see ``docs/retargeting.md``)::
 
@@ -40,11 +41,14 @@ from t2r_toolkit.geometry import (
 from t2r_toolkit.hands.mimic import Couplings
 from t2r_toolkit.hands.model import BASE_JOINTS, HandModel, hand_mjspec
 from t2r_toolkit.hands.spec import HandSpec
-from t2r_toolkit.reference.collision import collision_groups, refresh_body_collision
+from t2r_toolkit.reference.avoidance import avoidance_limit, link_geoms
+from t2r_toolkit.reference.collision import collision_groups
+from t2r_toolkit.reference.fixtures import Fixtures
 from t2r_toolkit.reference.limits import ContactAvoidanceLimit, KeypointTask
 from t2r_toolkit.reference.options import RetargetOptions
 from t2r_toolkit.reference.solver import LevenbergMarquardt
-from t2r_toolkit.reference.surface import OBJECT_BODY, ObjectSurface, add_object, tip_surface_points
+from t2r_toolkit.reference.surface import ObjectSurface, add_object, tip_surface_points
+from t2r_toolkit.sim.objects import FIXTURE_BODY, OBJECT_BODY
 
 log = logging.getLogger(__name__)
 
@@ -57,8 +61,6 @@ PENETRATION_TOLERANCE = 2e-4
 """[m] a frame that ends deeper than this in a pair it avoids gets more iterations with fresh collision rows."""
 FIX_STEP_FRACTION = 0.2
 """Step bound of those iterations, as a fraction of ``max_step``."""
-PALM_BIT, OBJECT_BIT = 1 << 0, 1 << 30
-"""Contact bits of the IK model: palm, object; finger i gets bit 1 << (i + 1)."""
 
 
 # -- the IK ---------------------------------------------------------------------------------------------
@@ -88,7 +90,7 @@ class KinematicReference(LevenbergMarquardt):
     """mink IK from human keypoints to one hand, built once per hand and option set."""
 
     def __init__(self, spec: HandSpec, options: RetargetOptions | None = None, *,
-                 obstacle: mujoco.MjSpec | str | Path | None = None):
+                 obstacle: mujoco.MjSpec | str | Path | None = None, fixtures: mujoco.MjSpec | None = None):
         self.options = opt = (options or RetargetOptions()).resolved(spec)
         if opt.keypoints == "tips":
             tips = [kp for kp in spec.keypoints if kp.human in TIPS]
@@ -108,15 +110,22 @@ class KinematicReference(LevenbergMarquardt):
             self._add_surface_sites(mj)
         if obstacle is not None:
             add_object(mj, obstacle)
+        self.fixtures = None if fixtures is None else Fixtures(fixtures, opt.fixture_clearance_m)
+        """The scene's static fixtures (world frame), kept ``fixture_clearance_m`` clear of, or None."""
+        if self.fixtures is not None:
+            self.fixtures.add_to(mj)
         try:
             model = mj.compile()
         except ValueError as exc:
             raise T2RError(f"{spec.file.name}: model: the IK model does not compile: {exc}") from None
         self.model = model
         self.hand = HandModel(spec, model)
-        self.object_mocap = -1
+        self.object_mocap = self.fixture_mocap = -1
         if obstacle is not None:
             self.object_mocap = int(model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)])
+        if self.fixtures is not None:
+            self.fixture_mocap = int(model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY,
+                                                                          FIXTURE_BODY)])
         self.surface: ObjectSurface | None = None
         if opt.contact_targets:
             if obstacle is None:
@@ -193,6 +202,10 @@ class KinematicReference(LevenbergMarquardt):
                               if self.frames[r][0] == "site" and mujoco.mj_id2name(
                                   model, mujoco.mjtObj.mjOBJ_SITE, self.frames[r][1]).startswith(SURFACE_SITE_PREFIX)]
         """(target row, human keypoint, finger) of the fingertips that contact targets may move."""
+        self._tip_rows = np.array(tips, int)
+        self._last_links = self._finger_last_links() if self.surface is not None else {}
+        """finger -> collision geoms of the link that carries its fingertip frame (and its children): the part of a
+        finger on its contact target that may enter the object."""
         self._error_rows = np.array(tips or [r for r, kp in enumerate(spec.keypoints) if kp.weight > 0], int)
 
         # joint limits as bounds on the step (hinges and slides; a bound of 1e30 is none)
@@ -251,59 +264,34 @@ class KinematicReference(LevenbergMarquardt):
         return out
 
     def _object_bodies(self) -> set[int]:
-        if self.object_mocap < 0:
-            return set()
-        return {int(np.nonzero(self.model.body_mocapid == self.object_mocap)[0][0])}
+        """The mocap bodies of the object and of the fixtures: not part of the hand."""
+        return {int(np.nonzero(self.model.body_mocapid == m)[0][0]) for m in (self.object_mocap, self.fixture_mocap)
+                if m >= 0}
+
+    def _mocap_geoms(self, mocap: int) -> list[int]:
+        if mocap < 0:
+            return []
+        body = int(np.nonzero(self.model.body_mocapid == mocap)[0][0])
+        return [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == body]
+
+    def _finger_last_links(self) -> dict[str, np.ndarray]:
+        out = {}
+        for row, _, finger in self._contact_rows:
+            kind, i = self.frames[row]
+            out[finger] = link_geoms(self.model, int(self.model.site_bodyid[i] if kind == "site" else i))
+        return out
 
     def _collision_limit(self) -> ContactAvoidanceLimit | None:
-        opt, model = self.options, self.model
-        objects = self._object_bodies()
-        object_geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] in objects]
-        self.ignored_pairs: set[tuple[int, int]] = set()
+        object_geoms, fixture_geoms = self._mocap_geoms(self.object_mocap), self._mocap_geoms(self.fixture_mocap)
+        self._object_geoms = np.array(object_geoms, int)
+        self._scene_geom = np.zeros(self.model.ngeom, bool)
+        """The object's and the fixtures' geoms (not the hand's)."""
+        self._scene_geom[object_geoms + fixture_geoms] = True
+        limit, self.ignored_pairs = avoidance_limit(self.model, self.groups, self.options, self.q_rest,
+                                                    object_geoms=object_geoms, fixture_geoms=fixture_geoms,
+                                                    name=self.spec.file.name)
         """Geom pairs that touch in the rest pose (the model's design): not avoided."""
-        if not opt.collision and not object_geoms:
-            model.geom_contype[:] = 0
-            model.geom_conaffinity[:] = 0
-            return None
-        fingers = list(self.groups.fingers.values())
-        if len(fingers) > 29:
-            raise T2RError(f"{self.spec.file.name}: collision avoidance supports up to 29 fingers, the hand has {len(fingers)}")
-        bits = [1 << (i + 1) for i in range(len(fingers))]
-        all_fingers = sum(bits)
-        contype = np.zeros(model.ngeom, int)
-        conaff = np.zeros(model.ngeom, int)
-        obj = OBJECT_BIT if object_geoms else 0
-        finger_obj = 0 if opt.contact_targets else obj  # contact targets lie inside the object: fingers may enter
-        for bit, geoms in zip(bits, fingers):
-            contype[list(geoms)] = bit
-            conaff[list(geoms)] = ((all_fingers & ~bit) | PALM_BIT if opt.collision else 0) | finger_obj
-        palm = list(self.groups.palm)
-        contype[palm] = PALM_BIT
-        conaff[palm] = (all_fingers if opt.collision else 0) | obj
-        contype[object_geoms] = OBJECT_BIT
-        conaff[object_geoms] = (0 if opt.contact_targets else all_fingers) | PALM_BIT
-        model.geom_contype[:] = contype
-        model.geom_conaffinity[:] = conaff
-        refresh_body_collision(model)
-        # contacts of the rest pose are the model's design (overlapping boxes), not collisions to avoid
-        model.geom_margin[:] = 0.0
-        data = mujoco.MjData(model)
-        data.qpos[:] = self.q_rest
-        if self.object_mocap >= 0:
-            data.mocap_pos[self.object_mocap] = [1e3, 1e3, 1e3]
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_collision(model, data)
-        ignore = {tuple(sorted(map(int, data.contact.geom[c]))) for c in range(data.ncon) if data.contact.dist[c] < 0}
-        if ignore:
-            log.debug("%s: %d geom pairs touch at rest and are not avoided", self.spec.name, len(ignore))
-        model.geom_margin[:] = np.where(contype > 0, 0.5 * opt.collision_detection_m, 0.0)
-        model.geom_condim[:] = 1  # frictionless: one constraint row per contact, its normal (see ContactAvoidanceLimit)
-        refresh_body_collision(model)
-        min_distance = np.full(model.ngeom, opt.collision_min_distance_m)
-        min_distance[object_geoms] = opt.object_min_distance_m
-        self.ignored_pairs = ignore
-        return ContactAvoidanceLimit(model, gain=opt.collision_gain, detection=opt.collision_detection_m,
-                                     min_distance=min_distance, ignore=ignore)
+        return limit
 
     # -- state --
     def reset(self, q: np.ndarray | None = None) -> None:
@@ -394,6 +382,15 @@ class KinematicReference(LevenbergMarquardt):
         contact: dict[str, float] = {}
         if self.surface is not None and T_obj is not None:
             contact = self._contact_targets(targets, np.asarray(keypoints_wrist, float), T_ik_wrist, T_obj)
+        if self._last_links and self.collision is not None:  # a fingertip on its contact target may enter the object
+            for finger, geoms in self._last_links.items():
+                self.collision.set_passing(geoms, self._object_geoms, contact.get(finger, 0.0) > 0)
+        T_ik_world = self._ik_from_world(wrist_pose) if self.fixtures is not None else None
+        if T_ik_world is not None and len(self._tip_rows):  # fingertip targets out of the fixtures' clearance
+            T_world_ik = invert(T_ik_world)
+            tips = targets[self._tip_rows] @ T_world_ik[:3, :3].T + T_world_ik[:3, 3]
+            wrist = T_world_ik[:3, :3] @ T_ik_wrist[:3, 3] + T_world_ik[:3, 3]
+            targets[self._tip_rows] = self.fixtures.push_out(tips, wrist) @ T_ik_world[:3, :3].T + T_ik_world[:3, 3]
         for task in self.keypoint_tasks:
             if isinstance(task, KeypointTask):
                 task.set_targets(targets)
@@ -411,7 +408,10 @@ class KinematicReference(LevenbergMarquardt):
                 pose = matrix_to_pose(T_obj)
                 data.mocap_pos[self.object_mocap] = pose[:3]
                 data.mocap_quat[self.object_mocap] = pose[3:]
-        if self.floating or self.object_mocap >= 0:
+        if self.fixture_mocap >= 0:  # the fixtures stand in the world (out of the way when it cannot be placed)
+            pose = np.r_[1e3, 1e3, 1e3, 1.0, 0, 0, 0] if T_ik_world is None else matrix_to_pose(T_ik_world)
+            data.mocap_pos[self.fixture_mocap], data.mocap_quat[self.fixture_mocap] = pose[:3], pose[3:]
+        if self.floating or self.object_mocap >= 0 or self.fixture_mocap >= 0:
             self.configuration.update()
         self._aim_frame_tasks()
         if self._cold and iterations is None:
@@ -457,6 +457,13 @@ class KinematicReference(LevenbergMarquardt):
         rows = self.collision.last_rows if self.collision is not None else 0
         return StepResult(q=q.copy(), q_base=q_base, base_pose=base_pose, iterations=done, error_m=error,
                           ik_ms=1e3 * (time.perf_counter() - t0), collision_rows=rows, pinch=pinch, contact=contact)
+
+    def _ik_from_world(self, wrist_pose: np.ndarray | None) -> np.ndarray | None:
+        """T_ik_world: the identity with a floating base; with the base fixed in the IK, through the wrist (None
+        without its pose)."""
+        if self.floating:
+            return np.eye(4)
+        return None if wrist_pose is None else self.T_ik_wrist0 @ invert(pose_to_matrix(wrist_pose))
 
     def _contact_targets(self, targets: np.ndarray, keypoints_wrist: np.ndarray, T_ik_wrist: np.ndarray,
                          T_obj: np.ndarray) -> dict[str, float]:

@@ -81,20 +81,26 @@ class ContactAvoidanceLimit(mink.Limit):
     each one's d(dist)/dq as a dense constraint row in C; `rows` computes the same from ``cdof`` (for sparse
     models, and as its check). One row per contact (a box pair may give several):
     ``-dd/dq · dq <= gain · (dist - min_dist)`` while apart, ``<= 0`` (no closer) inside ``min_dist``, and a push
-    back to contact when penetrating. Pairs that touch in the rest pose are ignored."""
+    back to contact when penetrating; a pair with a ``push`` geom inside ``min_dist`` is pushed back out to it (an
+    object that moves between frames by its tracked pose may bring it there). Pairs that touch in the rest pose are
+    ignored, and the pairs `set_passing` lets through."""
 
     def __init__(self, model: mujoco.MjModel, *, gain: float, detection: float, min_distance: np.ndarray,
-                 ignore: set[tuple[int, int]] = frozenset()):
+                 ignore: set[tuple[int, int]] = frozenset(), push: np.ndarray | None = None):
         self.model = model
         self.gain = gain
         self.detection = detection
         self.min_distance = np.asarray(min_distance, float)
         """(ngeom,) [m]: a pair keeps the larger of its two geoms' values."""
+        self.push = np.zeros(model.ngeom, bool) if push is None else np.asarray(push, bool)
+        """(ngeom,): a pair with one of these geoms is pushed out to its minimum distance, not only out of contact."""
         self.ignore_keys = np.array(sorted(a * model.ngeom + b for a, b in ignore), int)
         self._ignored = np.zeros((model.ngeom, model.ngeom), bool)
         """ignored[a, b]: the pair is ignored (both orders; a table lookup, np.isin costs ~20 us a call)."""
         for a, b in ignore:
             self._ignored[a, b] = self._ignored[b, a] = True
+        self._rest_ignored = self._ignored.copy()
+        self._filtering = bool(len(self.ignore_keys))
         self.last_rows = 0
         self.last_dist = np.zeros(0)
         self._none = (np.zeros((0, 2), int), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
@@ -113,6 +119,14 @@ class ContactAvoidanceLimit(mink.Limit):
                     self._chain[b, start:start + num] = True
                 a = model.body_parentid[a]
 
+    def set_passing(self, geoms_a: np.ndarray, geoms_b: np.ndarray, passing: bool) -> None:
+        """Let the pairs between ``geoms_a`` and ``geoms_b`` through (no rows) or avoid them again (pairs that touch
+        in the rest pose stay ignored)."""
+        a, b = np.ix_(np.asarray(geoms_a, int), np.asarray(geoms_b, int))
+        self._ignored[a, b] = passing | self._rest_ignored[a, b]
+        self._ignored[b.T, a.T] = self._ignored[a, b].T
+        self._filtering = bool(self._ignored.any())
+
     def contacts(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The selected contacts within the detection distance: geom ids (m, 2), dist (m,), midpoints (m, 3),
         normals (m, 3) (from the first geom to the second). A box pair may give several (one per corner/edge)."""
@@ -121,7 +135,7 @@ class ContactAvoidanceLimit(mink.Limit):
             return self._none
         con = data.contact
         geom, dist, pos, normal = con.geom, con.dist, con.pos, con.frame[:, :3]
-        if len(self.ignore_keys):
+        if self._filtering:
             keep = ~self._ignored[geom[:, 0], geom[:, 1]]
             geom, dist, pos, normal = geom[keep], dist[keep], pos[keep], normal[keep]
         return geom, dist, pos, normal
@@ -156,7 +170,7 @@ class ContactAvoidanceLimit(mink.Limit):
                 geoms = data.contact.geom[data.efc_id[sel]] if len(sel) else self._none[0]
                 dist = data.efc_pos[sel]
                 J = data.efc_J.reshape(nefc, model.nv)[sel] if len(sel) else np.zeros((0, model.nv))
-            if len(self.ignore_keys) and len(dist):
+            if self._filtering and len(dist):
                 keep = ~self._ignored[geoms[:, 0], geoms[:, 1]]
                 geoms, dist, J = geoms[keep], dist[keep], J[keep]
         else:
@@ -170,5 +184,7 @@ class ContactAvoidanceLimit(mink.Limit):
         G = -J
         dmin = self._dmin if self._dmin is not None else \
             np.maximum(self.min_distance[geoms[:, 0]], self.min_distance[geoms[:, 1]])
-        h = np.where(dist > dmin, self.gain * (dist - dmin), np.where(dist < 0, self.gain * dist, 0.0)) / dt
+        inside = np.where(self.push[geoms[:, 0]] | self.push[geoms[:, 1]], self.gain * (dist - dmin),
+                          np.where(dist < 0, self.gain * dist, 0.0))
+        h = np.where(dist > dmin, self.gain * (dist - dmin), inside) / dt
         return mink.limits.Constraint(G=G, h=h)

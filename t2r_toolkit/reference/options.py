@@ -49,14 +49,22 @@ class RetargetOptions:
     collision_gain: float = 0.85
     """Fraction (0, 1] of the remaining distance a pair may close per iteration."""
     object_min_distance_m: float = 0.001
+    """[m] the hand keeps this far from the object (``obstacle``); with ``contact_targets``, every finger link but
+    the last of a finger on its contact target (see `OBJECT_AWARE`)."""
+    fixture_clearance_m: float = 0.012
+    """[m] the whole hand keeps this far from the scene's fixtures (``fixtures``: the table, a board, a cabinet), and
+    fingertip targets closer than this are moved out to it. A position-controlled finger lags a fast target by up to
+    ~6 mm (LEAP); a pad that touches the table is held there by friction, and the floating base held up by it
+    presses it in with its gain (2000 N/m times its 15-25 mm lag: 40-50 N, 5 mm deep), past the tasks' safety
+    limit. With 4 and 8 mm the synthetic wipe on LEAP still stopped so; with 12 mm none of the four tasks did."""
     contact_targets: bool = False
     """Object-aware fingertips (needs the object: ``obstacle`` and its pose every frame): a fingertip the human
     holds within ``contact_open_m`` of the object's surface is drawn to the surface point nearest the human's own
     (unscaled) tip, ``contact_squeeze_m`` inside it. The plain targets scale the human's grasp about the wrist, so
     on a hand larger than the human's they open the grasp by the scale (the human's 6.5-8 cm between thumb and
     index keypoints on a 6 cm cube become 8-10 cm at scale 1.25) and a position-controlled hand never presses.
-    The fingers then do not avoid the object (the palm still does). Needs ``tip_offset='surface'``; the
-    object-aware reference is `OBJECT_AWARE`."""
+    The last link of a finger on its contact target then does not avoid the object (the rest of the hand does).
+    Needs ``tip_offset='surface'``; the object-aware reference is `OBJECT_AWARE`."""
     contact_close_m: float = 0.015
     """Human tip to object surface distance [m] at and below which the tip target is the contact target."""
     contact_open_m: float = 0.03
@@ -117,7 +125,7 @@ class RetargetOptions:
             if not getattr(self, name) > 0:
                 raise OptionsError(f"retarget option {name} must be > 0, got {getattr(self, name)!r}")
         for name in ("damping", "lm_damping", "wrist_cost", "pinch_gap_m", "collision_min_distance_m",
-                     "object_min_distance_m", "contact_squeeze_m"):
+                     "object_min_distance_m", "fixture_clearance_m", "contact_squeeze_m"):
             if not getattr(self, name) >= 0:
                 raise OptionsError(f"retarget option {name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("scale", "posture_cost"):
@@ -151,6 +159,9 @@ class RetargetOptions:
                        posture_cost=spec.retarget.posture_cost if self.posture_cost is None else self.posture_cost)
 
 
-OBJECT_AWARE = RetargetOptions(tip_offset="surface", contact_targets=True)
+OBJECT_AWARE = RetargetOptions(tip_offset="surface", contact_targets=True, object_min_distance_m=0.008)
 """The object-aware kinematic reference (``kinematic:contact`` in `t2r eval` and `t2r collect`, the teachers'
-default): fingertips the human holds on the object are put on it."""
+default): fingertips the human holds on the object are put on it; the rest of the hand keeps 8 mm from it. A robot
+hand larger than the human's puts the links of the fingers curled beside the object inside it (the synthetic pick:
+LEAP's middle finger 10-13 mm deep), and a tracked object, held on its pose, then shoves the hand onto the table
+(hundreds to thousands of newtons); 1 mm left a lagging finger caught on the object's edge."""

@@ -65,13 +65,16 @@ class KinematicRetargeter:
     """The kinematic reference as a streaming retargeter: guards -> low-pass -> mink IK -> `RobotTarget`.
 
     ``obstacle``: an object model (MjSpec or MJCF path; its first body is the object frame) that the hand must not
-    penetrate when ``push`` is given the object's pose."""
+    penetrate when ``push`` is given the object's pose; ``fixtures``: the scene's static geoms (an MjSpec whose first
+    body is at the world frame: the table, a board, a cabinet) that the whole hand keeps
+    `RetargetOptions.fixture_clearance_m` clear of."""
 
-    def __init__(self, hand: HandSpec | str, options: RetargetOptions | None = None, *, obstacle=None):
+    def __init__(self, hand: HandSpec | str, options: RetargetOptions | None = None, *, obstacle=None,
+                 fixtures=None):
         from t2r_toolkit.reference.ik import KinematicReference
 
         self.spec = resolve_hand(hand)
-        self.reference = KinematicReference(self.spec, options, obstacle=obstacle)
+        self.reference = KinematicReference(self.spec, options, obstacle=obstacle, fixtures=fixtures)
         self.options = opt = self.reference.options
         self.free = opt.wrist == "free"
         self.guard = KeypointGuard(side=self.spec.side, used=self.reference.human_index.tolist(), jump_m=opt.jump_m,
@@ -153,9 +156,10 @@ def build_kinematic(spec: HandSpec, *, argument: str | None = None, geometry: Ob
 def build_contact(spec: HandSpec, *, argument: str | None = None, geometry: ObjectGeometry | None = None
                   ) -> KinematicRetargeter:
     """``kinematic:contact``, the object-aware kinematic reference: fingertips the human holds on the object are put
-    on it (`RetargetOptions.contact_targets`); it needs the object's geometry and its pose every tick."""
+    on it (`RetargetOptions.contact_targets`), the rest of the hand keeps clear of the object and of the scene's
+    fixtures (the table); it needs the object's geometry and its pose every tick."""
     from t2r_toolkit.reference.options import OBJECT_AWARE
 
     if geometry is None:
         raise T2RError("kinematic:contact needs the object's geometry (the task's object)")
-    return KinematicRetargeter(spec, OBJECT_AWARE, obstacle=geometry.mjspec())
+    return KinematicRetargeter(spec, OBJECT_AWARE, obstacle=geometry.mjspec(), fixtures=geometry.fixtures())
