@@ -124,6 +124,32 @@ def test_collision_groups_follow_the_tree():
     assert not np.isin(pairs, groups.finger_roots["mcp_joint"]).any()  # the first link sits on the palm
 
 
+BRANCHING_HAND = """
+<mujoco><worldbody><body name="palm"><geom type="box" size=".04 .01 .05"/>
+  <body name="index" pos="0 .02 .05"><joint axis="1 0 0"/><geom type="capsule" fromto="0 0 0 0 0 .05" size=".008"/></body>
+  <body name="hub" pos="0 -.02 .05"><joint axis="0 0 1"/><geom type="box" size=".01 .01 .005"/>
+    <body name="ring" pos="0 .01 .005"><joint axis="1 0 0"/><geom type="capsule" fromto="0 0 0 0 0 .05" size=".008"/>
+      <body name="ring_tip" pos="0 0 .05"/></body>
+    <body name="little" pos="0 -.01 .005"><joint axis="1 0 0"/><geom type="capsule" fromto="0 0 0 0 0 .04" size=".008"/>
+    </body></body></body></worldbody></mujoco>"""
+
+
+def test_fingers_sharing_a_moving_link_are_separate_collision_groups():
+    """The Schunk SVH's ring and little finger hang off one palm-curvature link: one subtree, two fingers (and the
+    shared link), which the IK must keep apart like any two fingers."""
+    model = mujoco.MjModel.from_xml_string(BRANCHING_HAND)
+    body = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b): b for b in range(model.nbody)}
+    groups = collision_groups(model, body["palm"])
+    geoms_of = {name: tuple(np.nonzero(model.geom_bodyid == body[name])[0]) for name in ("hub", "ring", "little")}
+    assert groups.fingers == {"index": tuple(np.nonzero(model.geom_bodyid == body["index"])[0]), **geoms_of}
+    assert groups.finger_roots["ring"] == geoms_of["ring"]
+    # the cold start mixes seeds per subtree: ring and little share the hub's joint
+    assert sorted(groups.finger_bodies) == ["hub", "index"]
+    assert set(groups.finger_bodies["hub"]) == {body[n] for n in ("hub", "ring", "ring_tip", "little")}
+    pairs = {tuple(p) for p in groups.pairs("finger-finger")}
+    assert (min(geoms_of["ring"] + geoms_of["little"]), max(geoms_of["ring"] + geoms_of["little"])) in pairs
+
+
 def test_fused_keypoint_task_is_the_same_qp_as_mink_frame_tasks():
     spec = get_plugins().hands.get("leap")
     rng = np.random.default_rng(3)

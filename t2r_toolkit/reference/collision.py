@@ -15,13 +15,14 @@ from t2r_toolkit.sim.objects import is_collision_geom
 @dataclass(frozen=True)
 class CollisionGroups:
     """Collision geoms of a compiled hand grouped from its tree: the palm (the base body's weld) and one group per
-    finger (each jointed subtree hanging off the palm), named by its first body."""
+    finger (each jointed subtree hanging off the palm, split where it branches), named by its first body."""
 
     palm: tuple[int, ...]
     fingers: dict[str, tuple[int, ...]]
     finger_roots: dict[str, tuple[int, ...]]
     """Geoms welded to each finger's first body (in contact with the palm by design: not a palm pair)."""
     finger_bodies: dict[str, tuple[int, ...]]
+    """Bodies of each jointed subtree hanging off the palm (unsplit: fingers sharing a moving link are one entry)."""
 
     def pairs(self, kind: Literal["finger-finger", "finger-palm", "all"] = "all") -> np.ndarray:
         """(P, 2) geom-id pairs: different fingers, and/or finger (beyond its first link) and palm."""
@@ -50,7 +51,13 @@ def refresh_body_collision(model: mujoco.MjModel) -> None:
 
 
 def collision_groups(model: mujoco.MjModel, base_body: int, *, skip_bodies: set[int] = frozenset()) -> CollisionGroups:
-    """Group the hand's collision geoms by finger from the tree below ``base_body`` (no hand-specific lists)."""
+    """Group the hand's collision geoms by finger from the tree below ``base_body`` (no hand-specific lists).
+
+    Each jointed subtree hanging off the palm is one finger for the cold start's seed mix (``finger_bodies``: its
+    joints move together). For collision it is split where it branches: two fingers that share a moving link (the
+    Schunk SVH's ring and little finger on its palm-curvature link) are two groups, and the shared links above the
+    branch a third, so that the fingers are kept apart from each other and from the shared link like any others.
+    """
     weld = model.body_weldid[base_body]
     palm_bodies = {b for b in range(model.nbody) if model.body_weldid[b] == weld and b not in skip_bodies}
     if weld == 0:  # fixed base: the palm is every body welded to the world, less the world itself
@@ -62,23 +69,52 @@ def collision_groups(model: mujoco.MjModel, base_body: int, *, skip_bodies: set[
     for g in range(model.ngeom):
         if is_collision_geom(model, g):
             geoms_of.setdefault(int(model.geom_bodyid[g]), []).append(g)
+
+    def subtree(root: int) -> list[int]:
+        stack, bodies = [root], []
+        while stack:
+            b = stack.pop()
+            bodies.append(b)
+            stack.extend(children.get(b, []))
+        return bodies
+
+    moving = {b for b in range(model.nbody) if model.body_jntnum[b] > 0}
+
+    def branches(root: int) -> list[tuple[int, list[int]]]:
+        """(first body, bodies) of each collision group of the subtree at ``root``: down to the first body where
+        two or more child subtrees move, then each of those subtrees the same way."""
+        group, out, stack = [], [], [root]
+        while stack:
+            b = stack.pop()
+            group.append(b)
+            kids = children.get(b, [])
+            jointed = [c for c in kids if moving & set(subtree(c))]
+            if len(jointed) >= 2:
+                for c in kids:
+                    if c in jointed:
+                        out += branches(c)
+                    else:
+                        group += subtree(c)
+            else:
+                stack.extend(kids)
+        return [(root, group), *out]
+
+    def name_of(body: int) -> str:
+        return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or f"body{body}"
+
     fingers, roots, finger_bodies = {}, {}, {}
     for parent in sorted(palm_bodies):
         for root in children.get(parent, []):
             if root in palm_bodies or root in skip_bodies:
                 continue
-            stack, bodies = [root], []
-            while stack:
-                b = stack.pop()
-                bodies.append(b)
-                stack.extend(children.get(b, []))
-            geoms = tuple(g for b in sorted(bodies) for g in geoms_of.get(b, []))
-            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, root) or f"body{root}"
-            finger_bodies[name] = tuple(sorted(bodies))
-            if geoms:
-                fingers[name] = geoms
-                root_weld = model.body_weldid[root]
-                roots[name] = tuple(g for g in geoms if model.body_weldid[model.geom_bodyid[g]] == root_weld)
+            finger_bodies[name_of(root)] = tuple(sorted(subtree(root)))
+            for first, bodies in branches(root):
+                geoms = tuple(g for b in sorted(bodies) for g in geoms_of.get(b, []))
+                if geoms:
+                    name = name_of(first)
+                    fingers[name] = geoms
+                    first_weld = model.body_weldid[first]
+                    roots[name] = tuple(g for g in geoms if model.body_weldid[model.geom_bodyid[g]] == first_weld)
     palm = tuple(g for b in sorted(palm_bodies) for g in geoms_of.get(b, []))
     return CollisionGroups(palm=palm, fingers=fingers, finger_roots=roots, finger_bodies=finger_bodies)
 

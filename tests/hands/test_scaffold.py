@@ -337,3 +337,21 @@ def test_one_box_per_rigid_part_from_visual_meshes(scaffolded):
     bodies_with_geoms = {int(b) for b in hand.model.geom_bodyid}
     assert bodies_with_geoms - {hand.base_body_id} <= moving  # boxes sit on moving links (and the palm) only
     assert hand.model.ngeom <= len(moving) + 1 + 4 + 1  # one per part, the palm, its four pads
+
+
+def test_the_schunk_ring_and_little_finger_avoid_each_other_in_the_ik(scaffolded):
+    """The Schunk SVH's ring and little finger share their palm-curvature link (one subtree below the palm): the
+    IK's collision bits keep their distal links apart, as any two fingers'."""
+    from t2r_toolkit.reference.ik import KinematicReference
+    from t2r_toolkit.reference.options import RetargetOptions
+
+    ref = KinematicReference(spec_of(scaffolded, "schunk_right"), RetargetOptions(wrist="fixed"))
+    model = ref.model
+
+    def geom(name):
+        return model.geom(name).id
+
+    ring, little = geom("right_hand_r"), geom("right_hand_q")
+    assert model.geom_contype[ring] & model.geom_conaffinity[little] or \
+        model.geom_contype[little] & model.geom_conaffinity[ring]
+    assert model.geom_contype[ring] != model.geom_contype[little]
