@@ -151,7 +151,38 @@ def hand_mjspec(spec: HandSpec, *, base: BaseMode = "fixed", report: BuildReport
     _add_actuators(spec, mj)
     _stiffen_couplings(spec, mj)
     _add_region_sensors(spec, mj)
+    _exclude_rest_overlaps(mj)
     return mj
+
+
+def _exclude_rest_overlaps(mj: mujoco.MjSpec) -> None:
+    """Exclude from contact every body pair whose collision geoms overlap in the rest pose (the joints at 0,
+    clipped into their ranges).
+
+    Such overlaps are the model's design (boxes fitted to neighbouring parts, a palm pad over the thumb's base): the
+    IK ignores them (`t2r_toolkit.reference.ik`, the pairs that touch at rest). Left in the physics, the two bodies
+    push each other apart at every step and hold a finger off its target: the dexi-rs LEAP URDF's thumb pressed its
+    scaffolded palm pad with 5 N through a whole replay and rarely lifted the cube. MuJoCo excludes whole bodies,
+    so the IK (which ignores geom pairs) stays the stricter of the two."""
+    model = mj.copy().compile()
+    data = mujoco.MjData(model)
+    for j in range(model.njnt):
+        if model.jnt_limited[j] and int(model.jnt_type[j]) in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
+            data.qpos[model.jnt_qposadr[j]] = np.clip(0.0, *model.jnt_range[j])
+    for e in range(model.neq):  # mimic joints on their coupling, as the IK's rest pose
+        a, b = model.eq_obj1id[e], model.eq_obj2id[e]
+        if model.eq_type[e] == mujoco.mjtEq.mjEQ_JOINT and b >= 0:
+            data.qpos[model.jnt_qposadr[a]] = np.polyval(model.eq_data[e, 4::-1], data.qpos[model.jnt_qposadr[b]])
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_collision(model, data)
+    existing = {frozenset((e.bodyname1, e.bodyname2)) for e in mj.excludes}
+    for c in range(data.ncon):
+        if data.contact.dist[c] >= 0:
+            continue
+        b1, b2 = (model.body(int(model.geom_bodyid[g])).name for g in data.contact.geom[c])
+        if frozenset((b1, b2)) not in existing:
+            existing.add(frozenset((b1, b2)))
+            mj.add_exclude(bodyname1=b1, bodyname2=b2)
 
 
 def _add_floating_base(spec: HandSpec, mj: mujoco.MjSpec) -> None:
