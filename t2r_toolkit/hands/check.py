@@ -10,7 +10,7 @@
   palm and on every finger, fingertip frames beyond the finger's last joint.
 
 Each problem is a `ConfigError` (``FILE: FIELD: message``); warnings (an identity mount, a
-unit scale, a cross-check that could not run) do not fail the check.
+scale the file does not set, a cross-check that could not run) do not fail the check.
 """
 
 from __future__ import annotations
@@ -80,8 +80,8 @@ def check_hand(spec: HandSpec, *, samples: int = 20, seed: int = 0) -> CheckResu
     if np.allclose(mount.pos, 0) and np.allclose(np.abs(mount.wxyz()[0]), 1):
         result.warnings.append("base.mount is the identity: the base body sits exactly on the human wrist frame; "
                                "measure it (or let `t2r hands new` derive it)")
-    if spec.retarget.scale == 1.0:
-        result.warnings.append("retarget.scale is 1.0: human motion is not scaled to the robot hand's size")
+    if "scale" not in spec.retarget.model_fields_set:  # a scale of 1 the file states is a choice (a small hand's)
+        result.warnings.append("retarget.scale is not set (1.0): human motion is not scaled to the robot hand's size")
     model = hand.model
     frame, worst = cross.worst
     result.facts = {

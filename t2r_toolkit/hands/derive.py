@@ -119,6 +119,9 @@ class Derived:
     """Columns: the palm frame's x (out of the palm), y, z (towards the fingers) in the world at rest."""
     wrist_world: np.ndarray
     """Where the human wrist (operator frame origin) maps to, world at rest [m]."""
+    palm_edge_world: np.ndarray
+    """The palm's wrist-side edge under the knuckles, world at rest [m]: the wrist, unless the hand is smaller than
+    the human's (then the wrist lies further back, see `_mount`)."""
     scale: float
     T_wrist_base: np.ndarray
     """4x4 pose of the base body in the human wrist (operator) frame."""
@@ -159,13 +162,14 @@ def derive(robot, model: mujoco.MjModel, points: dict[str, np.ndarray], *, side:
     R, ordered = _name_fingers(fingers, side, notes)
     _check_flexion(model, ordered, R, side, notes)
     palm_points = [points[x] for x in group if len(points.get(x, ()))]
-    wrist, scale = _mount(ordered, R, human_keypoints, np.concatenate(palm_points) if palm_points else None, notes)
+    wrist, scale, edge = _mount(ordered, R, human_keypoints, np.concatenate(palm_points) if palm_points else None,
+                                notes)
     T_world_base = _body_pose(model, data, base)
     T_world_wrist = np.eye(4)
     T_world_wrist[:3, :3], T_world_wrist[:3, 3] = R, wrist
     T_wrist_base = np.linalg.inv(T_world_wrist) @ T_world_base
     return Derived(base=base, palm=palm, palm_links=group, fingers=ordered, R_world_palm=R, wrist_world=wrist,
-                   scale=scale, T_wrist_base=T_wrist_base, notes=notes)
+                   palm_edge_world=edge, scale=scale, T_wrist_base=T_wrist_base, notes=notes)
 
 
 def _rest(model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -316,12 +320,13 @@ def _check_flexion(model: mujoco.MjModel, fingers: list[Finger], R: np.ndarray, 
 
 
 def _mount(fingers: list[Finger], R: np.ndarray, human: np.ndarray, palm_points: np.ndarray | None,
-           notes: list[str]) -> tuple[np.ndarray, float]:
-    """The wrist point (world) and the human-to-robot scale.
+           notes: list[str]) -> tuple[np.ndarray, float, np.ndarray]:
+    """The wrist point (world), the human-to-robot scale and the palm's wrist-side edge (world).
 
     The human wrist maps to the palm's wrist-side edge (the palm geometry's lowest point along z, under the
     knuckles); the scale is the robot's wrist-to-fingertip distance over the human's (median over the fingers
-    other than the thumb): scaled about the wrist, the human's fingertips at rest land on the robot's."""
+    other than the thumb): scaled about the wrist, the human's fingertips at rest land on the robot's. A hand
+    smaller than the human's keeps scale 1 and the wrist moves back from the edge until the fingertips match."""
     x, y, z = R.T
     non_thumb = [f for f in fingers if f.name in HUMAN_TIP and f.name != "thumb"] or fingers
     knuckles = np.mean([f.base_point for f in non_thumb], axis=0)
@@ -337,11 +342,37 @@ def _mount(fingers: list[Finger], R: np.ndarray, human: np.ndarray, palm_points:
     # across the palm (x, y) the human wrist sits where it does relative to the same fingers' knuckles
     across = knuckles - float(np.median(ratios0)) * (x * human_knuckles[0] + y * human_knuckles[1])
     wrist = across + z * (edge - across @ z)
-    ratios = [np.linalg.norm(f.tip_point - wrist) / np.linalg.norm(human[HUMAN_TIP.get(f.name, 12)] - human[0])
-              for f in non_thumb]
-    scale = float(np.clip(np.median(ratios), 0.5, 3.0))
+    human_tips = np.array([np.linalg.norm(human[HUMAN_TIP.get(f.name, 12)] - human[0]) for f in non_thumb])
+    ratios = [np.linalg.norm(f.tip_point - wrist) / h for f, h in zip(non_thumb, human_tips)]
+    ratio = float(np.clip(np.median(ratios), 0.5, 3.0))
     spread = float(np.std(ratios) / np.mean(ratios))
-    notes.append(f"scale: {scale:.3f} (robot / human wrist-to-fingertip distance, median over {len(ratios)} fingers; "
-                 f"{'sure' if spread < 0.15 else 'unsure'}: they spread {spread * 100:.0f} %)")
-    notes.append(f"mount: the human wrist on {source}, under the knuckles; palm frames aligned")
-    return wrist, scale
+    sure = f"{'sure' if spread < 0.15 else 'unsure'}: they spread {spread * 100:.0f} %"
+    if ratio >= 1.0:
+        scale = ratio
+        notes.append(f"scale: {scale:.3f} (robot / human wrist-to-fingertip distance, median over {len(ratios)} "
+                     f"fingers; {sure})")
+        notes.append(f"mount: the human wrist on {source}, under the knuckles; palm frames aligned")
+        return wrist, scale, wrist
+    # A hand smaller than the human's: a scale below 1 would pull every target, the grasp's too, towards the wrist,
+    # and the fingertips would close short of what the human holds by (1 - scale) of its distance. Scale 1, and
+    # the wrist further from the knuckles, until the human's fingertips at rest land on the robot's.
+    tips = np.array([f.tip_point for f in non_thumb])
+    back = _wrist_back(tips, wrist, z, human_tips)
+    edge, wrist = wrist, wrist - z * back
+    notes.append(f"scale: 1 (the robot's wrist-to-fingertip distance is {ratio:.3f} of the human's, median over "
+                 f"{len(ratios)} fingers; {sure}: a smaller hand is not scaled down, so that its fingertips reach "
+                 "where the human's are)")
+    notes.append(f"mount: the human wrist {back * 1e3:.0f} mm further from the knuckles than {source}, so that the "
+                 "human's fingertips at rest land on the robot's; palm frames aligned")
+    return wrist, 1.0, edge
+
+
+def _wrist_back(tips: np.ndarray, wrist: np.ndarray, z: np.ndarray, human_tips: np.ndarray) -> float:
+    """[m] how far to move ``wrist`` along -``z`` for the median fingertip distance from it to equal the human's
+    (``tips`` (n, 3) world, ``human_tips`` (n,) the human's wrist-to-fingertip distances)."""
+    lo, hi = 0.0, float(human_tips.max())
+    for _ in range(50):  # the distance grows monotonically as the wrist moves back: bisection
+        mid = 0.5 * (lo + hi)
+        ratio = np.median(np.linalg.norm(tips - (wrist - z * mid), axis=1) / human_tips)
+        lo, hi = (mid, hi) if ratio < 1.0 else (lo, mid)
+    return 0.5 * (lo + hi)

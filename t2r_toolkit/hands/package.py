@@ -45,7 +45,8 @@ def hand_toml(name: str, side: str, urdf: str, joints: list[str], derived: Deriv
         "armature = 0.001  # reflected rotor inertia [kg m^2]; keeps light links stable under stiff gains",
         "",
         "[retarget]",
-        f"scale = {derived.scale:.4f}   # robot / human finger length",
+        f"scale = {derived.scale:.4f}   # " + ("robot / human finger length" if derived.scale != 1.0 else
+                                             "a hand smaller than the human's is not scaled down (see above)"),
         "",
         "# Human MANO keypoint index -> robot frame. Tip frames that are leaf links of the URDF become sites.",
     ]

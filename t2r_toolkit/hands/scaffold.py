@@ -306,7 +306,7 @@ def _bone_collisions(robot, tree, model, data, derived: Derived, usable, notes) 
         R = _pose(model, data, derived.base)[:3, :3]
         o = _pose(model, data, derived.base)[:3, 3]
         centre_knuckles = bases.mean(axis=0)
-        start, end = derived.wrist_world, centre_knuckles
+        start, end = derived.palm_edge_world, centre_knuckles
         width = max(float(np.ptp(bases @ derived.R_world_palm[:, 1])) + 0.02, 0.04)
         box = bone_box(R.T @ (start - o), R.T @ (end - o), R.T @ x_world, "bone", width=width)
         box = Box(box.centre, box.R, np.array([0.025, width, box.extents[2]]), "palm span")
@@ -327,7 +327,7 @@ def _palm_pads(robot, model, data, derived: Derived, points, notes) -> list[str]
     y_thumb = y if (next((f for f in derived.fingers if f.name == "thumb"), non_thumb[0]).base_point
                     - bases.mean(axis=0)) @ y >= 0 else -y
     knuckle_z = float((bases @ z).min()) - 0.005
-    lo_z = max(float((palm_pts @ z).min()), float(derived.wrist_world @ z))
+    lo_z = max(float((palm_pts @ z).min()), float(derived.palm_edge_world @ z))
     if knuckle_z - lo_z < 0.02:
         lo_z = knuckle_z - 0.04
     ys = bases @ y_thumb

@@ -1,5 +1,5 @@
 """`t2r hands check` fails (exit 2, naming what and where) for a hand that some stage cannot use, and warns about
-an identity mount or a unit scale. Each case is a real hand folder: LEAP's MJCF or a small URDF written here."""
+an identity mount or an unset scale. Each case is a real hand folder: LEAP's MJCF or a small URDF written here."""
 
 from __future__ import annotations
 
@@ -95,16 +95,16 @@ def test_a_region_geom_that_never_collides_fails(tmp_path):
         "(contype = conaffinity = 0): the region can never feel anything")
 
 
-def test_identity_mount_and_unit_scale_warn_but_pass(tmp_path):
+def test_identity_mount_and_unset_scale_warn_but_pass(tmp_path):
     (tmp_path / "two.urdf").write_text(URDF.format(palm=PALM, tip=0.04).replace(
         '<link name="f2"/>', '<link name="f2"><collision><origin xyz="0 0 0.02"/><geometry><box size="0.01 0.01 '
                              '0.04"/></geometry></collision></link>'))
     text = TOML.format(regions=REGIONS).replace("mount = { pos = [0.0, 0.0, 0.05], rpy = [0.0, 0.0, 0.3] }\n", "")
-    (tmp_path / "two.toml").write_text(text.replace("scale = 1.2", "scale = 1.0"))
+    (tmp_path / "two.toml").write_text(text.replace("scale = 1.2\n", ""))
     result = t2r("hands", "check", str(tmp_path / "two.toml"), only_builtins=True)
     assert result.code == 0, result.err
     assert "warning: base.mount is the identity" in result.err
-    assert "warning: retarget.scale is 1.0" in result.err
+    assert "warning: retarget.scale is not set (1.0)" in result.err
     assert result.out.startswith("two: ok (2 DoF, 1 tactile regions")
 
 

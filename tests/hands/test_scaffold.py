@@ -165,7 +165,7 @@ def test_the_model_tells_fingers_thumb_and_tips(scaffolded, name):
     assert any(note.startswith("thumb:") and "(sure" in note for note in result.notes)
     regions = raw["tactile_regions"]
     assert {r["human"] for r in regions.values()} >= {f"T{i}" for i in range(1, len(fingers) + 1)} | {"P1", "P4"}
-    assert raw["retarget"]["scale"] != 1.0 and raw["base"]["mount"]["pos"] != [0.0, 0.0, 0.0]
+    assert "scale" in raw["retarget"] and raw["base"]["mount"]["pos"] != [0.0, 0.0, 0.0]
 
 
 def test_mimic_joints_follow_their_leader_in_simulation(scaffolded):
@@ -199,7 +199,7 @@ def test_every_scaffolded_hand_passes_check_with_no_edits(scaffolded, name):
 
     result = check_hand(spec_of(scaffolded, name))
     assert result.ok, [str(p) for p in result.problems]
-    assert not [w for w in result.warnings if "identity" in w or "scale is 1.0" in w]
+    assert not [w for w in result.warnings if "identity" in w or "scale is not set" in w]
     assert result.facts["crosscheck"]["frames"] >= 4 and result.facts["crosscheck"]["max_error_m"] < 1e-3
 
 
@@ -355,3 +355,31 @@ def test_the_schunk_ring_and_little_finger_avoid_each_other_in_the_ik(scaffolded
     assert model.geom_contype[ring] & model.geom_conaffinity[little] or \
         model.geom_contype[little] & model.geom_conaffinity[ring]
     assert model.geom_contype[ring] != model.geom_contype[little]
+
+
+def test_a_hand_smaller_than_the_humans_is_not_scaled_down(scaffolded):
+    """The Ability hand reaches 0.73 of the human's wrist-to-fingertip distance: scaled by 0.73 about the wrist,
+    every target, the grasp's too, was pulled towards the wrist and its fingertips closed ~5 cm short of what the
+    human held (pick F1 8, completion 0.25 on every seed). Scale 1, the wrist further back: the human's fingertips at
+    rest land on the robot's, and the palm's box still ends at the palm."""
+    from t2r_toolkit.geometry import invert
+    from t2r_toolkit.reference.ik import KinematicReference
+    from t2r_toolkit.reference.options import RetargetOptions
+    from t2r_toolkit.synth.human import build_human_hand
+
+    result = scaffolded[0]["ability_right"]
+    assert tomllib.loads(result.hand_file.read_text())["retarget"]["scale"] == 1.0
+    assert any(n.startswith("scale: 1 (the robot's wrist-to-fingertip distance is 0.73") for n in result.notes)
+    spec = spec_of(scaffolded, "ability_right")
+    ref = KinematicReference(spec, RetargetOptions(wrist="fixed", collision=False))
+    T = invert(ref.T_ik_wrist0)
+    robot = ref.keypoint_positions() @ T[:3, :3].T + T[:3, 3]  # the robot's keypoints at rest, operator frame
+    model, human = build_human_hand(side="right")
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    kp = human.keypoints_operator(data)
+    ratios = [np.linalg.norm(robot[r]) / np.linalg.norm(kp[k.human] - kp[0]) for r, k in enumerate(spec.keypoints)
+              if k.human in (8, 12, 16, 20)]
+    assert np.median(ratios) == pytest.approx(1.0, abs=0.03)  # the keypoint frames lie within 4 mm of the tips
+    palm = mujoco.mj_name2id(ref.model, mujoco.mjtObj.mjOBJ_GEOM, "thumb_base")  # the palm span box
+    assert 2 * ref.model.geom_size[palm].max() < 0.08  # wrist edge to knuckles, not to the wrist moved back
