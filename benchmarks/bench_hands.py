@@ -1,8 +1,13 @@
 """Every public hand URDF of the dev dependencies (dexi-rs) through `t2r hands new` with zero edits, side by side
 with the built-in LEAP hand: what was guessed, fingertip error on reachable targets, per-frame IK time, and F1 /
-completion of `kinematic:contact` on a synthetic pick (free mode, physics).
+completion of `kinematic:contact` on synthetic picks (free mode, physics).
 
-    python benchmarks/bench_hands.py [--out benchmarks/results/hands.json]
+    python benchmarks/bench_hands.py [--out benchmarks/results/hands.json] [--seeds 10]
+
+Picks: a pinch on the cube by the simulated person of each seed 1..N (N = --seeds), of the hand's side. One pick
+decides little: a grasp is won or lost by a few millimetres (moving a mount by 3 mm turned one pick of the Allegro
+from F1 78 to 29), and the built-in LEAP's F1 spans 0-74 over seeds 1-10. The F1 reported is pooled over the picks
+(counts summed, the paper's aggregate), completion the mean; seed 1 alone is kept for comparison with earlier runs.
 
 Reachable targets: the robot's own keypoint frames at joint poses along 3 sequences between random poses
 (scale 1, fixed wrist, no pinch or low-pass, collision avoidance off: random poses may interpenetrate), the
@@ -23,6 +28,7 @@ import mujoco
 import numpy as np
 
 from t2r_toolkit.eval.evaluate import evaluate_demo
+from t2r_toolkit.eval.metrics import aggregate
 from t2r_toolkit.hands.scaffold import scaffold_hand
 from t2r_toolkit.hands.spec import load_hand_spec
 from t2r_toolkit.plugins import get_plugins
@@ -97,11 +103,16 @@ def frame_ms(spec, keypoints: np.ndarray) -> float:
     return float(np.median(times))
 
 
-def score(spec, demo: Path) -> dict:
-    ev = evaluate_demo(demo, spec, mode="free", retargeter="kinematic:contact")
-    row = ev.preference.row()
+def score(spec, demos: list[Path]) -> dict:
+    """F1 pooled over ``demos`` (seed 1 first), mean completion, and the first demo's alone."""
+    evals = [evaluate_demo(demo, spec, mode="free", retargeter="kinematic:contact") for demo in demos]
+    row = aggregate(e.preference for e in evals).row()
+    first = evals[0].preference.row()
     return {"f1_pct": row["f1_pct"], "precision_pct": row["precision_pct"], "recall_pct": row["recall_pct"],
-            "completion": ev.completion}
+            "completion": float(np.mean([e.completion for e in evals])),
+            "f1_pct_per_seed": [round(e.preference.row()["f1_pct"], 1) for e in evals],
+            "completion_per_seed": [e.completion for e in evals],
+            "seed1": {"f1_pct": first["f1_pct"], "completion": evals[0].completion}}
 
 
 def main() -> None:
@@ -111,14 +122,17 @@ def main() -> None:
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hands.json")
+    parser.add_argument("--seeds", type=int, default=10, help="picks per side: seeds 1..N")
     args = parser.parse_args()
     assets = Path(dexi_rs.__file__).parent / "resources" / "assets" / "robots" / "hands"
     keypoints = {side: human_keypoints(0, 300, side) for side in ("right", "left")}
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
-        demos = {side: Path(tmp) / f"pick_{side}.mcap" for side in ("right", "left")}
-        for side, demo in demos.items():
-            synthesize("pick", object="cube", style="pinch", seed=1, side=side, path=demo)
+        demos = {side: [Path(tmp) / f"pick_{side}_{seed}.mcap" for seed in range(1, args.seeds + 1)]
+                 for side in ("right", "left")}
+        for side, paths in demos.items():
+            for seed, demo in enumerate(paths, start=1):
+                synthesize("pick", object="cube", style="pinch", seed=seed, side=side, path=demo)
         leap = get_plugins().hands.get("leap")
         rows["leap_right (built-in)"] = {"guessed": "hand-made", **score(leap, demos["right"]),
                                          "reachable_tip_error_mm": reachable_error_mm(leap),
@@ -134,7 +148,10 @@ def main() -> None:
                           "frame_ms": frame_ms(spec, keypoints[spec.side])}
             print(name, {k: v for k, v in rows[name].items() if k not in ("guessed", "urdf")}, flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"hands": rows, "note": "2 shared cores, under load"}, indent=2) + "\n")
+    note = (f"2 shared cores, under load; F1 pooled over the picks of seeds 1..{args.seeds} (pinch, cube), "
+            "completion their mean; seed1: the first pick alone")
+    args.out.write_text(json.dumps({"hands": rows, "seeds": list(range(1, args.seeds + 1)), "note": note}, indent=2)
+                        + "\n")
     print(f"wrote {args.out}")
 
 
