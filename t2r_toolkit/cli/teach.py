@@ -6,6 +6,7 @@ a fleet of them from a TOML file.
         --iterations 600
     t2r teach ... --held-out demos/pick_cube_held_out          # then select a checkpoint by object tracking
     t2r teach --fleet benchmarks/fleets/leap_four_tasks.toml    # every run in turn; resumable; teachers.json
+    t2r teach --fleet benchmarks/fleets/leap_four_tasks.toml --ray auto   # every run a Ray task (docs/scale.md)
 
 Without ``--preset`` a machine without a GPU gets ``cpu`` (the ``paper`` preset takes days on a CPU), and says so.
 Progress on stderr (rich bars on a terminal: the demonstrations' retargeting, then the iterations with their
@@ -93,7 +94,7 @@ def _summary(entry: dict, checkpoint: Path) -> str:
             f"{len(entry['held_out'])} held-out demonstration(s)")
 
 
-def _fleet(fleet_path: Path, given: dict[str, object]) -> None:
+def _fleet(fleet_path: Path, given: dict[str, object], ray: str | None, retries: int) -> None:
     from t2r_toolkit.teacher.fleet import load_fleet, train_fleet
 
     used = [name for name, value in given.items() if value not in (None, False)]
@@ -101,11 +102,15 @@ def _fleet(fleet_path: Path, given: dict[str, object]) -> None:
         raise T2RError(f"--fleet trains the runs its file lists; {', '.join(used)} cannot be combined with it "
                        "(set them per run in the file)")
     fleet = load_fleet(fleet_path)
-    progress = _Display()
-    try:
-        entries = train_fleet(fleet, progress=progress)
-    finally:
-        progress.close()
+    failed = []
+    if ray is not None:
+        entries, failed = _fleet_on_ray(fleet, ray, retries)
+    else:
+        progress = _Display()
+        try:
+            entries = train_fleet(fleet, progress=progress)
+        finally:
+            progress.close()
     for entry in entries:  # checkpoints as paths from here (teachers.json has them relative to itself)
         checkpoint = (fleet.manifest_path.parent / entry["checkpoint"]).resolve()
         try:
@@ -114,6 +119,21 @@ def _fleet(fleet_path: Path, given: dict[str, object]) -> None:
             pass
         typer.echo(_summary(entry, checkpoint))
     typer.echo(f"teachers: {fleet.manifest_path}")
+    if failed:
+        typer.echo(f"error: {len(failed)} of {len(fleet.runs)} fleet runs failed: "
+                   + "; ".join(f"{f.label} ({f.attempts} attempt(s)): {f.error}" for f in failed), err=True)
+        raise typer.Exit(1)
+
+
+def _fleet_on_ray(fleet, address: str, retries: int):
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is None:
+        raise T2RError("--ray needs Ray: pip install 't2r-toolkit[ray]' (or pip install 'ray>=2.40')")
+    from t2r_toolkit.teacher.fleet_ray import train_fleet_ray
+
+    outcome = train_fleet_ray(fleet, address=address, max_retries=retries, say=lambda text: typer.echo(text, err=True))
+    return outcome.entries, outcome.failed
 
 
 def teach(
@@ -150,6 +170,12 @@ def teach(
     fleet: Annotated[Path | None, typer.Option("--fleet", help="A fleet file (TOML): train its runs in turn "
                                                                "(finished ones skipped, interrupted ones resumed) "
                                                                "and write teachers.json.")] = None,
+    ray: Annotated[str | None, typer.Option("--ray", help="With --fleet: every run a Ray task, on the cluster at "
+                                                          "this address (auto: the running one, `ray start --head`; "
+                                                          "local: start one here). Needs the ray extra.")] = None,
+    retries: Annotated[int, typer.Option("--retries", min=0, help="With --ray: submit a failed run this many more "
+                                                                  "times (each resumes from its last checkpoint).")]
+    = 2,
 ) -> None:
     """Train an object-specific teacher: residual PPO on the kinematic reference, rewarded for the demonstrated object
     motion and the human's contacts, with the guided-to-free dynamics curriculum."""
@@ -158,8 +184,10 @@ def teach(
                        "--no-tactile": no_tactile, "--no-curriculum": no_curriculum, "--iterations": iterations,
                        "--until-free": until_free, "--object": object_name, "--seed": seed, "--resume": resume,
                        "--held-out": held_out,
-                       "--reference": None if reference == "kinematic:contact" else reference})
+                       "--reference": None if reference == "kinematic:contact" else reference}, ray, retries)
         return
+    if ray is not None:
+        raise T2RError("--ray runs a fleet's runs as Ray tasks: give it with --fleet FLEET.toml")
     missing = [name for name, value in (("--hand", hand), ("--task", task), ("--demos", demos), ("--out", out))
                if value is None]
     if missing:

@@ -15,7 +15,8 @@ manifest of the checkpoints it selected (``teachers.json``), which the distillat
     preset = "cpu"
     seed = 0
     out = "runs/leap_pick_cube"
-    # optional: iterations, extra_iterations (train on until T_f = T), reference, no_tactile, no_curriculum, threads
+    # optional: iterations, extra_iterations (train on until T_f = T), reference, no_tactile, no_curriculum, threads;
+    # cpus, gpus: what its task asks of a Ray node (``t2r teach --fleet FLEET.toml --ray auto``)
 
     fleet = load_fleet("benchmarks/fleets/leap_four_tasks.toml")
     entries = train_fleet(fleet, progress=...)    # trains, selects, writes teachers.json after every run
@@ -75,6 +76,12 @@ class FleetRun(StrictModel):
     1 thread ran 2x faster than 2, whose per-step barrier stalls whenever another process takes a core."""
     no_tactile: bool = False
     no_curriculum: bool = False
+    cpus: Annotated[float, Field(gt=0)] | None = None
+    """CPUs the run's Ray task asks for (``--ray``). Default: its physics ``threads``, or 1 where those are 0 (all
+    the node's CPUs: set ``threads`` on a cluster, or every run takes a whole node's cores)."""
+    gpus: Annotated[float, Field(ge=0)] | None = None
+    """GPUs (or a share, 0.25) its Ray task asks for. Default: 1 where the preset's policy update runs on CUDA,
+    else 0."""
 
     @field_validator("preset")
     @classmethod
@@ -95,6 +102,13 @@ class FleetRun(StrictModel):
         if self.threads is not None:
             cfg = cfg.changed(env={"threads": self.threads})
         return cfg
+
+    def resources(self) -> dict[str, float]:
+        """``{"num_cpus": ..., "num_gpus": ...}``: what its Ray task asks of a node."""
+        cfg = self.config()
+        cpus = self.cpus if self.cpus is not None else float(cfg.env.threads or 1)
+        gpus = self.gpus if self.gpus is not None else (1.0 if cfg.device.startswith("cuda") else 0.0)
+        return {"num_cpus": cpus, "num_gpus": gpus}
 
 
 class FleetFile(StrictModel):
@@ -247,32 +261,39 @@ def write_teachers(fleet: Fleet, entries: list[dict]) -> Path:
     return path
 
 
+def train_run(fleet: Fleet, run: FleetRun, *, progress: FleetProgress | None = None) -> dict:
+    """One run of ``fleet``: train it (or resume it from its last checkpoint; a finished one is left as it is),
+    select its checkpoint on its held-out demonstrations and return its ``teachers.json`` entry. The one body of
+    both `train_fleet` and the Ray tasks of `t2r_toolkit.teacher.fleet_ray`."""
+    from t2r_toolkit.plugins import get_plugins
+    from t2r_toolkit.teacher.train import teach
+
+    spec = get_plugins().hands.get(run.hand)
+    config = run.config()
+    folder = RunFolder(fleet.path(run.out))
+    status = run_status(folder, config)
+    check_split(fleet, run)  # before training: a missing folder or a shared file fails now, not hours later
+    if status != "finished":
+        try:
+            teach(spec, fleet.files(run.demos), out=folder.path, config=config, task=run.task, object=run.object,
+                  resume=status == "interrupted", progress=None if progress is None else progress.iteration,
+                  data_progress=None if progress is None else progress.data)
+        except T2RError as exc:
+            raise T2RError(f"fleet run {run.label!r}: {exc}") from None
+    selection = _selection(fleet, run, folder, None if progress is None else progress.selecting)
+    return fleet_entry(fleet, run, folder, selection)
+
+
 def train_fleet(fleet: Fleet, *, progress: FleetProgress | None = None,
                 only: Callable[[FleetRun], bool] | None = None) -> list[dict]:
     """Train every run of ``fleet`` in order (skip the finished, resume the interrupted), select each one's checkpoint
     on its held-out demonstrations and rewrite ``teachers.json`` after each; returns its entries."""
-    from t2r_toolkit.plugins import get_plugins
-    from t2r_toolkit.teacher.train import teach
-
     entries: list[dict] = []
     runs = [r for r in fleet.runs if only is None or only(r)]
     for index, run in enumerate(runs):
-        spec = get_plugins().hands.get(run.hand)
-        config = run.config()
-        folder = RunFolder(fleet.path(run.out))
-        status = run_status(folder, config)
         if progress is not None:
-            progress.run_started(index, len(runs), run, status)
-        check_split(fleet, run)  # before training: a missing folder or a shared file fails now, not hours later
-        if status != "finished":
-            try:
-                teach(spec, fleet.files(run.demos), out=folder.path, config=config, task=run.task, object=run.object,
-                      resume=status == "interrupted", progress=None if progress is None else progress.iteration,
-                      data_progress=None if progress is None else progress.data)
-            except T2RError as exc:
-                raise T2RError(f"fleet run {run.label!r}: {exc}") from None
-        selection = _selection(fleet, run, folder, None if progress is None else progress.selecting)
-        entry = fleet_entry(fleet, run, folder, selection)
+            progress.run_started(index, len(runs), run, run_status(RunFolder(fleet.path(run.out)), run.config()))
+        entry = train_run(fleet, run, progress=progress)
         entries.append(entry)
         write_teachers(fleet, entries)
         if progress is not None:
