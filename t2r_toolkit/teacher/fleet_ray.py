@@ -86,7 +86,7 @@ def run_progress(fleet: Fleet, run: FleetRun) -> str:
     folder = RunFolder(fleet.path(run.out))
     total = run.config().iterations
     if not folder.exists():
-        return f"  {run.label}: preparing (retargeting its demonstrations)"
+        return f"  {run.label}: starting (no run folder yet: the worker imports, then retargets the demonstrations)"
     try:
         done = folder.manifest()["progress"]["iterations_done"]
         lines = folder.curves_path.read_text().splitlines() if folder.curves_path.is_file() else []

@@ -65,9 +65,10 @@ def _fleet_copy(root: Path) -> Path:
 
 @pytest.fixture(scope="module")
 def both(tmp_path_factory, local_ray):
-    """The fleet trained sequentially in one folder and on Ray in another, its second run's worker killed once."""
+    """The fleet's first run trained sequentially in one folder (the second's numbers would differ anyway: it is
+    killed and resumed on Ray), the fleet on Ray in another, its second run's worker killed once."""
     seq = load_fleet(_fleet_copy(tmp_path_factory.mktemp("sequential")))
-    train_fleet(seq)
+    train_fleet(seq, only=lambda run: run.label == "leap_pick_cube")
     on_ray = load_fleet(_fleet_copy(tmp_path_factory.mktemp("ray")))
     marker = on_ray.root / "killed.json"
     lines: list[str] = []
@@ -85,14 +86,14 @@ def test_ray_writes_the_teachers_the_sequential_path_writes(both):
     assert outcome.failed == []
     assert [e["name"] for e in outcome.entries] == ["leap_pick_cube", "cube_no_tactile"]
     assert outcome.entries == _teachers(on_ray)
-    # the first run trained untouched in a Ray worker: the same entry, number for number
+    # the first run trained untouched in a Ray worker: the entry the sequential path wrote, number for number
     assert _teachers(on_ray)[0] == _teachers(seq)[0]
-    # the second was killed and resumed: the same entry but for its scores
-    ray_b, seq_b = _teachers(on_ray)[1], _teachers(seq)[1]
-    for key in ("name", "hand", "task", "object", "run", "held_out", "test"):
-        assert ray_b[key] == seq_b[key]
-    assert {k: v for k, v in ray_b["training"].items()} == seq_b["training"]
-    assert ray_b["checkpoint"].startswith("../runs/b/model_") and set(ray_b["selection"]) == set(seq_b["selection"])
+    # the second was killed and resumed: an entry like the first's, its own inputs and the iterations it was set
+    b = _teachers(on_ray)[1]
+    assert set(b) == set(_teachers(seq)[0]) and set(b["training"]) == set(_teachers(seq)[0]["training"])
+    assert b["run"] == "../runs/b" and b["checkpoint"] == f"../runs/b/model_{b['iteration']}.pt"
+    assert b["training"]["iterations"] == 3 and b["training"]["inputs"] == ["../demos/train/pick_cube_0.mcap"]
+    assert b["test"] == [] and [h["path"] for h in b["held_out"]] == [h["path"] for h in _teachers(seq)[0]["held_out"]]
     assert lines[0] == ("[1/2] leap_pick_cube (leap, pick/cube, preset tiny, seed 0; 1 CPU, 0 GPU): training")
     assert lines[1].startswith("[2/2] cube_no_tactile (leap, pick/cube, preset tiny, seed 1; 1 CPU, 0 GPU)")
     assert any(line.startswith("  leap_pick_cube: ") for line in lines)  # the periodic line per running run
