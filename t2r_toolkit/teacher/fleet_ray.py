@@ -58,6 +58,8 @@ def connect(address: str) -> None:
 
     if ray.is_initialized():
         return
+    if address not in ("auto", "local"):
+        _check_reachable(address)
     try:
         if address == "local":
             ray.init(include_dashboard=False, log_to_driver=False)
@@ -66,6 +68,20 @@ def connect(address: str) -> None:
     except ConnectionError as exc:
         raise T2RError(f"--ray {address}: no Ray cluster there ({str(exc).splitlines()[0]}); start one with "
                        "`ray start --head`, or pass --ray local to start one on this machine") from None
+
+
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Fail in seconds where nothing listens at ``HOST:PORT`` (Ray itself retries its GCS for minutes)."""
+    import socket
+
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        raise T2RError(f"--ray {address}: expected auto, local or HOST:PORT (ray://HOST:PORT for Ray Client)")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise T2RError(f"--ray {address}: nothing answers there ({exc.strerror or exc}); start the head with "
+                       "`ray start --head` and pass the address it prints") from None
 
 
 def _task(fleet: Fleet, index: int, worker_progress: WorkerProgress | None) -> dict:
