@@ -58,19 +58,31 @@ def connect(address: str) -> None:
 
     if ray.is_initialized():
         return
-    if address not in ("auto", "local"):
+    if address == "auto":  # RAY_ADDRESS, else the last cluster `ray start` started here (a stale one hangs Ray)
+        found = _auto_address()
+        if found is not None:
+            _check_reachable(found, given="auto")
+    elif address != "local":
         _check_reachable(address)
     try:
-        if address == "local":
-            ray.init(include_dashboard=False, log_to_driver=False)
-        else:
-            ray.init(address=address, log_to_driver=False)
+        # "local": a new instance even where a cluster runs here (ray.init() would join that one)
+        ray.init(address=address, include_dashboard=False if address == "local" else None, log_to_driver=False)
     except ConnectionError as exc:
         raise T2RError(f"--ray {address}: no Ray cluster there ({str(exc).splitlines()[0]}); start one with "
                        "`ray start --head`, or pass --ray local to start one on this machine") from None
 
 
-def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+def _auto_address() -> str | None:
+    """The address ``ray.init(address="auto")`` would join (Ray's own lookup), or None where it finds none."""
+    try:
+        from ray._private.services import canonicalize_bootstrap_address
+
+        return canonicalize_bootstrap_address("auto")
+    except Exception:  # noqa: BLE001 - a private helper: where it moved or fails, ray.init reports the problem
+        return None
+
+
+def _check_reachable(address: str, timeout_s: float = 5.0, given: str | None = None) -> None:
     """Fail in seconds where nothing listens at ``HOST:PORT`` (Ray itself retries its GCS for minutes)."""
     import socket
 
@@ -80,8 +92,9 @@ def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
     try:
         socket.create_connection((host, int(port)), timeout=timeout_s).close()
     except OSError as exc:
-        raise T2RError(f"--ray {address}: nothing answers there ({exc.strerror or exc}); start the head with "
-                       "`ray start --head` and pass the address it prints") from None
+        where = f"{given} ({address})" if given else address
+        raise T2RError(f"--ray {where}: nothing answers there ({exc.strerror or exc}); start the head with "
+                       "`ray start --head` and pass the address it prints, or --ray local") from None
 
 
 def _task(fleet: Fleet, index: int, worker_progress: WorkerProgress | None) -> dict:
