@@ -142,6 +142,16 @@ def plugin_path(tmp_path, monkeypatch):
 
 
 @pytest.fixture(scope="session")
+def local_ray():
+    """A local Ray instance with 2 CPUs for the ``--ray`` tests (skipped without the ray extra), one per session:
+    starting one takes 10-20 s."""
+    ray = pytest.importorskip("ray", reason="the ray extra is not installed (pip install 't2r-toolkit[ray]')")
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)  # not a cluster running here
+    yield ray
+    ray.shutdown()
+
+
+@pytest.fixture(scope="session")
 def camera_demo(tmp_path_factory) -> Path:
     """A synthetic pick demonstration filmed by its camera (``t2r demo synth --camera``), shared by the camera and
     frame-processor tests (rendering it takes seconds)."""

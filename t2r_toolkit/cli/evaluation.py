@@ -16,6 +16,19 @@ def _fmt(x, digits: int = 1) -> str:
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}f}"
 
 
+def _on_ray(demos, hand: str, replay, address: str, options: dict, say):
+    import importlib.util
+
+    from t2r_toolkit.errors import T2RError
+
+    if importlib.util.find_spec("ray") is None:
+        raise T2RError("--ray needs Ray: pip install 't2r-toolkit[ray]' (or pip install 'ray>=2.40')")
+    from t2r_toolkit.eval.parallel import evaluate_demos_ray
+
+    return evaluate_demos_ray(demos, hand, replay=replay, address=address,
+                              say=lambda text: say(text, markup=False, highlight=False), **options)
+
+
 def eval_command(
     demos: Annotated[list[Path], typer.Argument(help="Demonstration files (.mcap).")],
     hand: Annotated[str, typer.Option("--hand", help="Registered hand name or alias, or a hand file (.toml).")]
@@ -37,6 +50,9 @@ def eval_command(
     replay: Annotated[list[Path] | None, typer.Option(
         "--replay", help="The replay recording of a DEMO on the real robot (`t2r replay`), one per DEMO in order: "
                          "scores the robot's measured touch against the human's and the reconstruction.")] = None,
+    ray: Annotated[str | None, typer.Option("--ray", help="Evaluate every DEMO as a Ray task on the cluster at this "
+                                                          "address (auto: the running one; local: start one here). "
+                                                          "Needs the ray extra.")] = None,
 ) -> None:
     """Retarget, reconstruct the robot's contacts and score them: preference alignment (vs the human's touch),
     tactile fidelity (vs a real robot's, when recorded), completion and object error (free mode)."""
@@ -59,17 +75,20 @@ def eval_command(
             raise T2RError(f"{path}: no such demonstration file")
     if replay and len(replay) != len(demos):
         raise T2RError(f"--replay: {len(replay)} replay recordings for {len(demos)} demonstrations; give one per DEMO")
-    inputs = list(demos)
-    if replay:  # the demonstration with the robot's streams of its replay added
-        from t2r_toolkit.robot.recording import with_replay
-
-        inputs = [with_replay(d, r) for d, r in zip(demos, replay)]
+    options = {"retargeter": retargeter, "mode": mode, "rate_hz": rate, "threshold": threshold}
     results = []
     with stdout_to_stderr(), Progress(unit="frames") as progress:  # stdout is for the result alone
-        for i, (path, demo) in enumerate(zip(demos, inputs), 1):
-            task = progress.task(f"[{i}/{len(demos)}] {path.name}")
-            results.append(evaluate_demo(demo, spec, retargeter=retargeter, mode=mode, rate_hz=rate,
-                                         threshold=threshold, progress=task.update))
+        if ray is not None:
+            results = _on_ray(demos, spec.name, replay, ray, options, say=progress.console.print)
+        else:
+            inputs = list(demos)
+            if replay:  # the demonstration with the robot's streams of its replay added
+                from t2r_toolkit.robot.recording import with_replay
+
+                inputs = [with_replay(d, r) for d, r in zip(demos, replay)]
+            for i, (path, demo) in enumerate(zip(demos, inputs), 1):
+                task = progress.task(f"[{i}/{len(demos)}] {path.name}")
+                results.append(evaluate_demo(demo, spec, **options, progress=task.update))
         rows = summary_rows(results)
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)

@@ -46,14 +46,6 @@ class KillOnce:
         pass
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # KillOnce travels to the workers by value
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)  # not a cluster running here
-    yield
-    ray.shutdown()
-
-
 def _fleet_copy(root: Path) -> Path:
     for folder, seeds in (("train", (0, 1)), ("held_out", (2, 3)), ("test", (4,))):
         (root / "demos" / folder).mkdir(parents=True)
@@ -67,6 +59,7 @@ def _fleet_copy(root: Path) -> Path:
 def both(tmp_path_factory, local_ray):
     """The fleet's first run trained sequentially in one folder (the second's numbers would differ anyway: it is
     killed and resumed on Ray), the fleet on Ray in another, its second run's worker killed once."""
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # KillOnce travels to the workers by value
     seq = load_fleet(_fleet_copy(tmp_path_factory.mktemp("sequential")))
     train_fleet(seq, only=lambda run: run.label == "leap_pick_cube")
     on_ray = load_fleet(_fleet_copy(tmp_path_factory.mktemp("ray")))
