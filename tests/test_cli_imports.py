@@ -11,7 +11,7 @@ import sys
 import pytest
 from conftest import REPO
 
-HEAVY = ("mujoco", "mink", "torch", "viser", "trimesh", "scipy", "matplotlib", "t2r_toolkit.reference",
+HEAVY = ("mujoco", "mink", "torch", "viser", "trimesh", "scipy", "matplotlib", "ray", "t2r_toolkit.reference",
          "t2r_toolkit.sim", "t2r_toolkit.tasks.base", "t2r_toolkit.collect.loop")
 
 PROBE = """

@@ -124,8 +124,9 @@ def test_a_run_that_keeps_failing_is_reported_and_the_others_finish(both):
 
 
 def test_without_ray_nothing_imports_it():
-    probe = ("import sys; import t2r_toolkit.cli.teach, t2r_toolkit.teacher.fleet; from t2r_toolkit.cli import main;"
-             "main(['teach', '--help']); print('ray' in sys.modules)")
+    probe = ("import sys; import t2r_toolkit.cli.teach, t2r_toolkit.cli.evaluation, t2r_toolkit.teacher.fleet;"
+             "from t2r_toolkit.cli import main; main(['teach', '--help']); main(['eval', '--help']);"
+             "print('ray' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=REPO, check=True).stdout
     assert out.strip().splitlines()[-1] == "False"
     r = t2r("teach", "--hand", "leap", "--ray", "auto")
