@@ -48,3 +48,11 @@ def test_an_evaluation_error_on_ray_names_the_demonstration(demos, local_ray):
     bad.write_text("not an MCAP file")
     r = t2r("eval", str(bad), str(demos[1]), "--hand", "leap", "--ray", "auto")
     assert r.code == 2 and r.err.strip().splitlines()[-1] == f"error: {bad}: not an MCAP file (bad magic bytes)"
+
+
+def test_a_hand_file_given_by_path_travels_to_the_workers(demos, local_ray):
+    from t2r_toolkit.plugins import get_plugins
+
+    hand_file = get_plugins().hands.get("leap").file  # not looked up by name in the worker: the spec is sent
+    here = _rows(t2r("eval", str(demos[1]), "--hand", str(hand_file), "--json"))
+    assert _rows(t2r("eval", str(demos[1]), "--hand", str(hand_file), "--json", "--ray", "auto")) == here

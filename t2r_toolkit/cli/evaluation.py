@@ -16,7 +16,7 @@ def _fmt(x, digits: int = 1) -> str:
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}f}"
 
 
-def _on_ray(demos, hand: str, replay, address: str, options: dict, say):
+def _on_ray(demos, spec, replay, address: str, options: dict, say):
     import importlib.util
 
     from t2r_toolkit.errors import T2RError
@@ -25,7 +25,7 @@ def _on_ray(demos, hand: str, replay, address: str, options: dict, say):
         raise T2RError("--ray needs Ray: pip install 't2r-toolkit[ray]' (or pip install 'ray>=2.40')")
     from t2r_toolkit.eval.parallel import evaluate_demos_ray
 
-    return evaluate_demos_ray(demos, hand, replay=replay, address=address,
+    return evaluate_demos_ray(demos, spec, replay=replay, address=address,
                               say=lambda text: say(text, markup=False, highlight=False), **options)
 
 
@@ -79,7 +79,7 @@ def eval_command(
     results = []
     with stdout_to_stderr(), Progress(unit="frames") as progress:  # stdout is for the result alone
         if ray is not None:
-            results = _on_ray(demos, spec.name, replay, ray, options, say=progress.console.print)
+            results = _on_ray(demos, spec, replay, ray, options, say=progress.console.print)
         else:
             inputs = list(demos)
             if replay:  # the demonstration with the robot's streams of its replay added

@@ -17,15 +17,14 @@ from pathlib import Path
 from t2r_toolkit.cluster import connect
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.eval.evaluate import DemoEvaluation, evaluate_demo
+from t2r_toolkit.hands.spec import HandSpec
 
 logger = logging.getLogger(__name__)
 
 
-def _task(demo: Path, replay: Path | None, hand: str, options: dict) -> DemoEvaluation:
-    """One demonstration, in the worker: the hand looked up there (a `HandSpec` is not sent)."""
-    from t2r_toolkit.plugins import get_plugins
-
-    spec = get_plugins().hands.get(hand)
+def _task(demo: Path, replay: Path | None, spec: HandSpec, options: dict) -> DemoEvaluation:
+    """One demonstration, in the worker (the hand's spec is sent, a few KiB: a hand file given by path works as a
+    registered hand does, its model files read from the shared filesystem)."""
     source = demo
     if replay is not None:
         from t2r_toolkit.robot.recording import with_replay
@@ -42,7 +41,7 @@ def _absolute(retargeter: str) -> str:
     return retargeter
 
 
-def evaluate_demos_ray(demos: Sequence[Path], hand: str, *, replay: Sequence[Path] | None = None,
+def evaluate_demos_ray(demos: Sequence[Path], spec: HandSpec, *, replay: Sequence[Path] | None = None,
                        address: str = "auto", max_retries: int = 2, say: Callable[[str], None] = logger.info,
                        **options) -> list[DemoEvaluation]:
     """`evaluate_demo` of every file of ``demos`` (with its ``replay`` recording, if given) on the Ray cluster at
@@ -55,7 +54,7 @@ def evaluate_demos_ray(demos: Sequence[Path], hand: str, *, replay: Sequence[Pat
         options = {**options, "retargeter": _absolute(options["retargeter"])}
     remote = ray.remote(_task).options(num_cpus=1, max_retries=max_retries, retry_exceptions=False)
     replays = list(replay) if replay else [None] * len(demos)
-    refs = [remote.remote(Path(d).resolve(), None if r is None else Path(r).resolve(), hand, options)
+    refs = [remote.remote(Path(d).resolve(), None if r is None else Path(r).resolve(), spec, options)
             for d, r in zip(demos, replays)]
     index = {ref: i for i, ref in enumerate(refs)}
     results: list[DemoEvaluation | None] = [None] * len(refs)
