@@ -465,6 +465,13 @@ class KinematicReference(LevenbergMarquardt):
             return np.eye(4)
         return None if wrist_pose is None else self.T_ik_wrist0 @ invert(pose_to_matrix(wrist_pose))
 
+    def base_output(self, base_pose: np.ndarray, previous: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(q_base (6,), base_pose (7,)) of a free wrist's base body at world pose ``base_pose``: the floating-base
+        joints (inside their ranges, angles unwrapped towards ``previous``) and the pose they give."""
+        T_world_root = pose_to_matrix(base_pose) @ invert(self.T_root_base)
+        q_base = np.clip(base_joints_from_pose(T_world_root, self.T_root0, previous), self._base_lo, self._base_hi)
+        return q_base, matrix_to_pose(root_pose_from_base_joints(q_base, self.T_root0) @ self.T_root_base)
+
     def _contact_targets(self, targets: np.ndarray, keypoints_wrist: np.ndarray, T_ik_wrist: np.ndarray,
                          T_obj: np.ndarray) -> dict[str, float]:
         """Blend the fingertip rows of ``targets`` (IK world, in place) towards their contact targets; the blend

@@ -105,6 +105,12 @@ class RetargetOptions:
     """A keypoint moving more than this [m] from the last accepted frame is a jump: the output is held."""
     wrist_jump_m: float = 0.15
     """The same for the wrist position [m] (free wrist)."""
+    max_base_step_m: float = 0.05
+    """[m] the most the base (wrist) output moves in one frame (free wrist), after holds and re-acquisitions too:
+    the output catches up with the wrist over a few frames. The synthetic demonstrations' wrist moves up to 20 mm
+    a frame at 30 Hz (1.5 m/s at this bound)."""
+    max_base_step_rad: float = 0.3
+    """[rad] the same for the base's rotation (the demonstrations' wrist turns up to 0.10 rad a frame at 30 Hz)."""
     max_held: int = 15
     """After this many consecutive held frames: a jump is accepted as a re-acquisition; missing keypoints
     mark the frames rejected (the output stays held)."""
@@ -120,7 +126,7 @@ class RetargetOptions:
             raise OptionsError(f"retarget option scale must be at most {MAX_SCALE:g}, got {self.scale!r}")
         positive = ("pinch_close_m", "pinch_open_m", "contact_close_m", "contact_open_m", "collision_detection_m",
                     "collision_gain", "jump_m", "wrist_jump_m", "step_tolerance", "limit_gain", "max_step",
-                    "tolerance_m", "converged")
+                    "tolerance_m", "converged", "max_base_step_m", "max_base_step_rad")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise OptionsError(f"retarget option {name} must be > 0, got {getattr(self, name)!r}")
