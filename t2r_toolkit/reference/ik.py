@@ -46,6 +46,7 @@ from t2r_toolkit.reference.collision import collision_groups
 from t2r_toolkit.reference.fixtures import Fixtures
 from t2r_toolkit.reference.limits import ContactAvoidanceLimit, KeypointTask
 from t2r_toolkit.reference.options import RetargetOptions
+from t2r_toolkit.reference.seeds import SeedTable
 from t2r_toolkit.reference.solver import LevenbergMarquardt
 from t2r_toolkit.reference.surface import ObjectSurface, add_object, tip_surface_points
 from t2r_toolkit.sim.objects import FIXTURE_BODY, OBJECT_BODY
@@ -195,7 +196,9 @@ class KinematicReference(LevenbergMarquardt):
         self._finger_parts = self._fingers()
         self._weighted_rows = np.array([r for r, kp in enumerate(spec.keypoints) if kp.weight > 0], int)
         self._keypoint_error: np.ndarray | None = None
-        self._finger_weight = np.array([np.sqrt(np.sum(weights[rows] ** 2)) for _, rows in self._finger_parts])
+        self.seeds = SeedTable(model, self.q_rest, self.hand.qpos_adr, self.hand.lower, self.hand.upper, self.frames,
+                               self._finger_parts, base, weights, self.couplings)
+        """Cold-start seeds: per finger, the nearest of many FK samples."""
         tips = [r for r, kp in enumerate(spec.keypoints) if kp.human in TIPS and kp.weight > 0]
         names = {THUMB_TIP: "thumb", **FINGER_TIPS}
         self._contact_rows = [(r, int(spec.keypoints[r].human), names[int(spec.keypoints[r].human)]) for r in tips
@@ -250,17 +253,17 @@ class KinematicReference(LevenbergMarquardt):
             name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body)
             mj.body(name).add_site(name=f"{SURFACE_SITE_PREFIX}{k}", pos=local.tolist(), size=[0.002, 0, 0], group=4)
 
-    def _fingers(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Per finger with keypoints: (qpos addresses of its hand joints, its keypoint rows)."""
+    def _fingers(self) -> list[tuple[np.ndarray, np.ndarray, tuple[int, ...]]]:
+        """Per finger with keypoints: (qpos addresses of its hand joints, its keypoint rows, its collision geoms)."""
         model, out = self.model, []
         frame_body = [model.site_bodyid[i] if kind == "site" else i for kind, i in self.frames]
         hand_adr = set(self.hand.qpos_adr.tolist())
-        for bodies in self.groups.finger_bodies.values():
+        for name, bodies in self.groups.finger_bodies.items():
             adr = [int(model.jnt_qposadr[j]) for j in range(model.njnt) if model.jnt_bodyid[j] in bodies
                    and int(model.jnt_qposadr[j]) in hand_adr]
             rows = [r for r, b in enumerate(frame_body) if b in bodies]
             if adr and rows:
-                out.append((np.array(adr), np.array(rows)))
+                out.append((np.array(adr), np.array(rows), self.groups.fingers.get(name, ())))
         return out
 
     def _object_bodies(self) -> set[int]:
@@ -313,7 +316,7 @@ class KinematicReference(LevenbergMarquardt):
         return matrix_to_pose(root_pose_from_base_joints(np.asarray(q_base, float), self.T_root0) @ self.T_root_base)
 
     def cold_start(self) -> None:
-        """Solve the next frame as a cold start (several seeds, the current pose first)."""
+        """Solve the next frame as a cold start (each finger from the nearest seed of `seeds`, or where it is)."""
         self._cold = True
 
     @property

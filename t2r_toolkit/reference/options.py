@@ -75,13 +75,9 @@ class RetargetOptions:
     iterations: int = 3
     """Most solver iterations per frame (warm-started); fewer once the keypoints are within ``tolerance_m``, the
     objective gains less than ``converged`` or a step is below ``step_tolerance``."""
-    first_iterations: int = 100
-    """Iterations per seed of a cold start (the first frame, and after a reset or re-acquisition)."""
-    cold_tolerance_m: float = 5e-4
-    """A cold start stops trying seeds once every finger's keypoints are this close [m]."""
-    cold_seeds: int = 8
-    """A cold start solves from this many seeds (rest, mid-range, then random) and keeps, finger by finger, the best:
-    joint limits give single-seed IK local minima on strongly flexed fingers."""
+    first_iterations: int = 10
+    """Iterations of a cold start (the first frame, and after a reset), from each finger's nearest seed of a table
+    of forward-kinematics samples (`SeedTable`) or its current pose."""
     step_tolerance: float = 2e-4
     """[rad] stop iterating a frame once the largest joint step is below this."""
     tolerance_m: float = 2.5e-4
@@ -153,8 +149,8 @@ class RetargetOptions:
                             ("keypoints", ("all", "tips"))):
             if getattr(self, name) not in valid:
                 raise OptionsError(f"retarget option {name} must be one of {', '.join(valid)}, got {getattr(self, name)!r}")
-        if min(self.iterations, self.first_iterations, self.max_held, self.cold_seeds) < 1:
-            raise OptionsError("iterations, first_iterations, cold_seeds and max_held must be >= 1")
+        if min(self.iterations, self.first_iterations, self.max_held) < 1:
+            raise OptionsError("iterations, first_iterations and max_held must be >= 1")
 
     def resolved(self, spec: HandSpec) -> RetargetOptions:
         """These options with every None replaced by the hand file's ``[retarget]`` default."""

@@ -8,14 +8,15 @@ state this mixin reads (configuration, tasks, collision limit, damping, posture 
 
 from __future__ import annotations
 
-import itertools
 import logging
+import math
 
 import daqp
 import mink
 import mujoco
 import numpy as np
 
+from t2r_toolkit.geometry import body_matrix
 from t2r_toolkit.reference.limits import UNBOUNDED_BELOW, KeypointTask
 
 log = logging.getLogger(__name__)
@@ -24,8 +25,16 @@ REDETECT_STEP = 0.08
 """[rad] after the joints moved this far within a frame the collision rows are found anew, not re-linearised."""
 LM_DAMPING_MAX = 10.0
 """Ceiling of the adaptive Levenberg-Marquardt damping (the task costs are in hand lengths and radians)."""
+RETRY_BAND_M = (2.5e-4, 5e-3)
+"""[m] a cold-started finger this far from its targets (weighted RMS) is tried from its next seeds: just short of
+them usually means another branch of the finger's IK (LEAP's thumb) reaches them."""
+RETRY_SEEDS = 3
+"""Seeds tried for such a finger, each with ``first_iterations``: the nearest of the ``RETRY_POOL`` nearest whose
+joints differ from its solution by more than ``RETRY_APART_RAD`` (the same branch would end where it did)."""
+RETRY_POOL = 64
+RETRY_APART_RAD = 0.5
 COLD_PENETRATION_M = 5e-4
-"""A cold-start solution penetrating deeper than this [m] is not used when a collision-free seed exists."""
+"""A cold-start seed penetrating deeper than this [m] is not used (see `SeedTable.seed`)."""
 
 
 class LevenbergMarquardt:
@@ -206,49 +215,52 @@ class LevenbergMarquardt:
         return np.asarray(x) if exitflag >= 1 else np.zeros(n)
 
     def _cold_solve(self, targets: np.ndarray) -> int:
-        """Solve from several seeds (the current pose, mid-range, random) and keep each finger's joints from the seed
-        that brought its keypoints closest; when that mix makes fingers collide, keep the best collision-free seed."""
-        opt, data, hand = self.options, self.configuration.data, self.hand
-        start = data.qpos.copy()
-        rng = np.random.default_rng(0)
+        """A cold start: each finger from its nearest seed of the table (`SeedTable`) or where it is, whichever
+        puts its keypoints closer to ``targets``, avoiding seeds that penetrate deeper than ``COLD_PENETRATION_M``;
+        then up to ``first_iterations``. A finger that ends just short of its targets (``RETRY_BAND_M``: another
+        branch of its IK may reach them) is tried from its next-nearest seeds too."""
+        data, model, opt = self.configuration.data, self.model, self.options
+        T_base = body_matrix(data, self.hand.base_body_id)
 
-        def seeds():
-            yield start[hand.qpos_adr].copy()
-            yield 0.5 * (hand.lower + hand.upper)
-            while True:  # random seeds, collision-free where the hand allows it
-                for _ in range(20):
-                    seed = rng.uniform(hand.lower, hand.upper)
-                    data.qpos[hand.qpos_adr] = seed
-                    self._couple(data.qpos)
-                    self.configuration.update()
-                    if self._penetration() == 0.0:
-                        break
-                yield seed
+        def penetrating(qpos: np.ndarray) -> np.ndarray:
+            data.qpos[:] = qpos
+            mujoco.mj_kinematics(model, data)
+            geoms, dist, _, _ = self.collision.contacts(data)
+            return geoms[dist < -COLD_PENETRATION_M]
 
-        mixed = start.copy()
-        best_err = np.full(len(self._finger_parts), np.inf)
-        solutions: list[tuple[float, float, np.ndarray]] = []  # (penetration, error, qpos)
-        total = 0
-        for seed in itertools.islice(seeds(), opt.cold_seeds):
-            data.qpos[:] = start
-            data.qpos[hand.qpos_adr] = seed
-            self._couple(data.qpos)
-            self.configuration.update()
-            total += self._iterate(opt.first_iterations)
-            err = np.linalg.norm(self.keypoint_positions() - targets, axis=1)
-            solutions.append((self._penetration(), float(err.max()), data.qpos.copy()))
-            for f, (adr, rows) in enumerate(self._finger_parts):
-                e = float(np.sqrt(np.sum((self._weights[rows] * err[rows]) ** 2)))  # the finger's share of the objective
-                if e < best_err[f] - 1e-9:
-                    best_err[f] = e
-                    mixed[adr] = data.qpos[adr]
-            if np.all(best_err < opt.cold_tolerance_m * self._finger_weight):
-                break
-        mixed[self.base_qpos_adr] = data.qpos[self.base_qpos_adr]
-        self._couple(mixed)  # a finger's mimic joints follow the leaders it kept
-        data.qpos[:] = mixed
+        seeded = self.seeds.seed(data.qpos.copy(), targets, T_base, self.keypoint_positions(),
+                                 penetrating if self.collision is not None else None)
+        data.qpos[:] = seeded
         self.configuration.update()
-        if self._penetration() > COLD_PENETRATION_M:
-            data.qpos[:] = min(solutions, key=lambda s: (s[0] > COLD_PENETRATION_M, s[1]))[2]
-            self.configuration.update()
-        return total + self._iterate(opt.first_iterations)
+        done = self._iterate(opt.first_iterations)
+        lo, hi = RETRY_BAND_M
+        errors = self._finger_errors(targets)
+        missed = [f for f, e in enumerate(errors) if lo < e < hi]
+        if not missed:
+            return done
+        nearest = self.seeds.nearest(targets, T_base, RETRY_POOL)
+        for f in missed:
+            adr = self.seeds.fingers[f][0]
+            pool = nearest[f][0]
+            other = np.abs(pool - data.qpos[adr]).max(axis=1) > RETRY_APART_RAD  # another branch, not this one
+            for q in pool[other][:RETRY_SEEDS]:
+                kept = data.qpos.copy()
+                data.qpos[adr] = q
+                self._couple(data.qpos)
+                self.configuration.update()
+                done += self._iterate(opt.first_iterations)
+                e = self._finger_errors(targets)
+                if e[f] < errors[f] and (self.collision is None or self._penetration() <= COLD_PENETRATION_M):
+                    errors = e
+                    if e[f] <= lo:
+                        break
+                else:
+                    data.qpos[:] = kept
+                    self.configuration.update()
+        return done
+
+    def _finger_errors(self, targets: np.ndarray) -> np.ndarray:
+        """Weighted RMS distance [m] of each seeded finger's keypoint frames to ``targets`` now."""
+        d = self.keypoint_positions() - targets
+        return np.array([math.sqrt(float(np.sum(self._weights[rows, None] ** 2 * d[rows] ** 2))
+                                   / float(np.sum(self._weights[rows] ** 2))) for _, rows, _ in self.seeds.fingers])
