@@ -218,6 +218,11 @@ class KinematicReference(LevenbergMarquardt):
             if model.jnt_limited[j] and int(model.jnt_type[j]) in scalar:
                 self._qlo[model.jnt_dofadr[j]], self._qhi[model.jnt_dofadr[j]] = model.jnt_range[j]
         self._dof_qpos = np.array([model.jnt_qposadr[model.dof_jntid[v]] for v in range(model.nv)])
+        self._dof_is_qpos = model.nq == model.nv and np.array_equal(self._dof_qpos, np.arange(model.nv))
+        self._some_unweighted = len(self._weighted_rows) < len(spec.keypoints)
+        self._rows_at: tuple[bytes, tuple] | None = None
+        self.collision_rows = 0
+        """The collision rows' configuration (qpos, mocap bytes) and the rows (see `_collision_rows`)."""
         self._q_rest_dof = self.q_rest[self._dof_qpos]
         self._no_rows = np.zeros((0, model.nv))
         self._max_step = np.full(model.nv, opt.max_step)
@@ -432,15 +437,15 @@ class KinematicReference(LevenbergMarquardt):
         self._cold = False
         # the QP's bounds keep the joints inside their limits; clip against rounding, and say so if it mattered
         hand_q = data.qpos[self.hand.qpos_adr]
-        q = np.clip(hand_q, self.hand.lower, self.hand.upper)
-        clipped = not np.array_equal(q, hand_q)
+        q = np.minimum(np.maximum(hand_q, self.hand.lower), self.hand.upper)  # np.clip, without its overhead
+        clipped = bool((q != hand_q).any())
         data.qpos[self.hand.qpos_adr] = q
         self._couple(data.qpos)  # mimic joints follow a clipped leader
         q_base = base_pose = None
         if self.floating:
             base_q = data.qpos[self.base_qpos_adr]
-            q_base = np.clip(base_q, self._base_lo, self._base_hi)
-            clipped |= not np.array_equal(q_base, base_q)
+            q_base = np.minimum(np.maximum(base_q, self._base_lo), self._base_hi)
+            clipped |= bool((q_base != base_q).any())
             data.qpos[self.base_qpos_adr] = q_base
             self._q_base_prev = q_base
         elif self.free:  # a rigid wrist: the base is the wrist through the mount, its joints in closed form
@@ -453,11 +458,12 @@ class KinematicReference(LevenbergMarquardt):
             self.configuration.update()
             err = np.linalg.norm(self.keypoint_positions() - targets, axis=1)
         else:
-            err = np.sqrt(np.einsum("ij,ij->i", self._keypoint_error, self._keypoint_error))
+            sq = self._keypoint_error * self._keypoint_error
+            err = np.sqrt(sq[:, 0] + sq[:, 1] + sq[:, 2])
         if self.floating:
             base_pose = matrix_to_pose(body_matrix(data, self.hand.base_body_id))
         error = float(err[self._error_rows].max()) if len(self._error_rows) else 0.0
-        rows = self.collision.last_rows if self.collision is not None else 0
+        rows = self.collision_rows
         return StepResult(q=q.copy(), q_base=q_base, base_pose=base_pose, iterations=done, error_m=error,
                           ik_ms=1e3 * (time.perf_counter() - t0), collision_rows=rows, pinch=pinch, contact=contact)
 

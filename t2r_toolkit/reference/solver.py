@@ -62,7 +62,7 @@ class LevenbergMarquardt:
             W, e = np.vstack(Ws), np.concatenate(es)
         cost = float(e @ e)
         if self._posture_w2 is not None:
-            d = conf.data.qpos[self._dof_qpos] - self._q_rest_dof
+            d = self._dof_values() - self._q_rest_dof
             cost += float(self._posture_w2 @ (d * d))
         task = self.keypoint_tasks[0]
         if isinstance(task, KeypointTask):
@@ -90,7 +90,7 @@ class LevenbergMarquardt:
         diag = self._lm + mu
         if self._posture_w2 is not None:
             diag = diag + self._posture_w2
-            c += self._posture_w2 * (self.configuration.data.qpos[self._dof_qpos] - self._q_rest_dof)
+            c += self._posture_w2 * (self._dof_values() - self._q_rest_dof)
         H.flat[:: self.model.nv + 1] += diag
         return H, c
 
@@ -123,22 +123,27 @@ class LevenbergMarquardt:
                     q_first[:] = data.qpos
                     h, dist = h0, dist0
                 else:
-                    h, dist = h0 - G @ moved, dist0 - G @ moved
+                    shift = G @ moved
+                    h, dist = h0 - shift, dist0 - shift
             res = self._with_jacobian(res)
             dq = self._qp_step(*self._hessian(*res[:3]), G, h)
             saved = data.qpos.copy()
             mujoco.mj_integratePos(model, data.qpos, dq, 1.0)
-            self.configuration.update()
+            self._forward(jacobians=False)  # the trial's cost needs positions only
             trial = self._residual(jacobian=False)
             if trial[3] > cost * (1 + 1e-9) + 1e-15:
                 # a worse objective is worth it only to get out of a penetration, and only if it really does
                 depth = -float(dist.min()) if dist is not None and len(dist) else 0.0
+                if depth > 0:
+                    self._forward()
                 if not (depth > 0 and self._penetration() < 0.9 * depth):
                     data.qpos[:] = saved
-                    self.configuration.update()
+                    self._forward(jacobians=depth > 0)  # else the Jacobians (cdof) are still those of saved
                     self._keypoint_error = res[4]
                     self._lm = min(self._lm * 4.0, LM_DAMPING_MAX)
                     continue
+            else:
+                self._forward()
             gain, cost, res = cost - trial[3], trial[3], trial
             if dist is not None and len(dist):  # a pair ends (by the rows) at or inside its minimum distance
                 self._pressed = bool((dist - G @ dq).min() < self.options.collision_min_distance_m + 5e-4)
@@ -148,19 +153,29 @@ class LevenbergMarquardt:
                 break
         return done
 
+    def _forward(self, jacobians: bool = True) -> None:
+        """Forward kinematics of the current qpos (mink's ``Configuration.update``); without ``jacobians`` the
+        frames only (``mj_kinematics``, not ``mj_comPos``: a trial step's cost needs no Jacobian)."""
+        if jacobians or self.model.neq or len(self.tasks) > 1:  # several tasks: a trial's residual has its Jacobian
+            self.configuration.update()
+        else:
+            mujoco.mj_kinematics(self.model, self.configuration.data)
+
     def _close_enough(self) -> bool:
         """Every weighted keypoint within ``tolerance_m`` of its target (as of the last residual)."""
         e = self._keypoint_error
         if e is None:
             return False
-        return bool(np.einsum("ij,ij->i", e, e)[self._weighted_rows].max() < self.options.tolerance_m ** 2)
+        e = e[self._weighted_rows] if self._some_unweighted else e
+        sq = e * e
+        return bool((sq[:, 0] + sq[:, 1] + sq[:, 2]).max() < self.options.tolerance_m ** 2)
 
     def _penetration(self) -> float:
         """Deepest penetration [m] among the avoided pairs now (0 without collision avoidance)."""
         if self.collision is None:
             return 0.0
-        _, dist, _, _ = self.collision.contacts(self.configuration.data)
-        return float(max(0.0, -dist.min())) if len(dist) else 0.0
+        dist = self._collision_rows()[2]
+        return max(0.0, -float(dist.min())) if len(dist) else 0.0
 
     def _aim_frame_tasks(self) -> None:
         """A position-only FrameTask must aim at the frame's own current rotation, or the SE(3) log bends the
@@ -174,16 +189,27 @@ class LevenbergMarquardt:
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint-limit bounds on the step (mink's ``ConfigurationLimit`` as simple bounds): ``gain (limit - q)``."""
-        q = self.configuration.data.qpos[self._dof_qpos]
+        q = self._dof_values()
         gain, step = self.options.limit_gain, self._max_step
         return np.maximum(gain * (self._qlo - q), -step), np.minimum(gain * (self._qhi - q), step)
 
+    def _dof_values(self) -> np.ndarray:
+        """(nv,) the scalar joints' values per dof (qpos itself when every joint is a hinge or slide)."""
+        qpos = self.configuration.data.qpos
+        return qpos if self._dof_is_qpos else qpos[self._dof_qpos]
+
     def _collision_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """G, h of the collision limit now, and each row's distance [m]."""
-        con = self.collision.compute_qp_inequalities(self.configuration, 1.0)
-        if con.inactive:
-            return np.zeros((0, self.model.nv)), np.zeros(0), np.zeros(0)
-        return con.G, con.h, self.collision.last_dist
+        """G, h of the collision limit now, and each row's distance [m]. Found once per configuration (and object
+        pose): a frame's last penetration check is the next frame's first query."""
+        data = self.configuration.data
+        at = data.qpos.tobytes()
+        if self.model.nmocap:
+            at += data.mocap_pos.tobytes() + data.mocap_quat.tobytes()
+        if self._rows_at is None or self._rows_at[0] != at:
+            self._rows_at = (at, self.collision.rows_now(data))
+        self.collision_rows = len(self._rows_at[1][2])
+        """Rows of the last collision query."""
+        return self._rows_at[1]
 
     def _couple(self, qpos: np.ndarray) -> None:
         """Put the mimic joints of ``qpos`` (in place) on their couplings."""

@@ -136,7 +136,8 @@ class KinematicRetargeter:
                                    iterations=iterations)
         q, q_base, base_pose = step.q, step.q_base, step.base_pose
         if self._started:  # never more than a normal frame's step, also after a hold or a re-acquisition
-            q = self._last.q + np.clip(q - self._last.q, -self.max_joint_step, self.max_joint_step)
+            bound = self.max_joint_step
+            q = self._last.q + np.minimum(np.maximum(q - self._last.q, -bound), bound)
             if base_pose is not None and self._last.base_pose is not None:
                 limited = limit_pose_step(self._last.base_pose, base_pose, *self.max_base_step)
                 if limited is not None:
