@@ -4,6 +4,8 @@ held."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from t2r_toolkit.geometry import pose_to_matrix, quat_angle
@@ -110,3 +112,32 @@ def test_after_a_dropout_the_hand_may_have_moved_further():
                                                            wrist=np.array([0.0, 0, 0, 1, 0, 0, 0]), keypoints=p))).status
                 for k, p in enumerate(frames)]
     assert statuses[-1] == "ok" and statuses[1:-1] == ["held"] * 10
+
+
+COLD_START_MS = 15.0
+"""Median CPU time of a cold start allowed here: the goal is 5 ms (an idle core: ~2.5 ms); the bound leaves room for a
+loaded 2-core machine, where the old many-seed cold start took 35-115 ms. CPU time (the thread's), because a
+loaded machine deschedules a process for tens of milliseconds of wall time at random."""
+
+
+def test_a_cold_start_costs_a_few_warm_frames():
+    """The first frame after a reset (a new stream) is seeded from a table and solved in a few iterations: its median
+    over several cold starts is a handful of warm frames, not the 100-200 of a many-seed search."""
+    t, keypoints, wrists, _ = noisy_stream(T=240, seed=3)
+    usable = [k for k in range(len(t)) if np.isfinite(keypoints[k]).all()]
+    r = KinematicRetargeter("leap", RetargetOptions(wrist="free"))
+
+    def push(k) -> float:
+        start = time.thread_time()
+        r.push(Observation(float(t[k]), HandMotionFrame(t_device=t[k], t_host=t[k], wrist=wrists[k],
+                                                        keypoints=keypoints[k])))
+        return 1e3 * (time.thread_time() - start)
+
+    cold, warm = [], []
+    for start in usable[:200:25]:  # 8 cold starts, each followed by 10 warm frames
+        r.reset()
+        cold.append(push(start))
+        warm += [push(k) for k in range(start + 1, start + 11) if k in usable]
+    assert len(cold) == 8
+    assert np.median(cold) < COLD_START_MS, (np.round(cold, 1), np.median(warm))
+    assert np.median(cold) < 12 * np.median(warm), (np.round(cold, 1), np.median(warm))

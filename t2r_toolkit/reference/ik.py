@@ -135,6 +135,8 @@ class KinematicReference(LevenbergMarquardt):
             self.surface = ObjectSurface(obstacle)
         self.human_index = np.array([kp.human for kp in spec.keypoints])
         self._rows_of_human = {int(h): r for r, h in enumerate(self.human_index)}
+        self._pinch_tips = [h for h in FINGER_TIPS if h in self._rows_of_human]
+        """MANO indices of the fingertips the pinch projection may close onto the thumb."""
         """human keypoint index -> row of the targets (the pinch projection looks rows up by keypoint)."""
         self.frames = self._frames()
         self.configuration = mink.Configuration(model)
@@ -342,12 +344,13 @@ class KinematicReference(LevenbergMarquardt):
         targets = kp[self.human_index] * opt.scale
         pinch: dict[str, float] = {}
         rows = self._rows_of_human
-        if opt.pinch and THUMB_TIP in rows:
+        if opt.pinch and THUMB_TIP in rows and self._pinch_tips:
+            dv = kp[self._pinch_tips] - kp[THUMB_TIP]  # all fingertips at once: most frames pinch none
+            near = np.nonzero(np.einsum("ij,ij->i", dv, dv) < opt.pinch_open_m ** 2)[0]
             thumb = rows[THUMB_TIP]
             thumb_shift, total = np.zeros(3), 0.0
-            for human, finger in FINGER_TIPS.items():
-                if human not in rows:
-                    continue
+            for human in (self._pinch_tips[i] for i in near):
+                finger = FINGER_TIPS[human]
                 dv = kp[human] - kp[THUMB_TIP]
                 d = math.sqrt(float(dv @ dv))
                 w = min(1.0, max(0.0, (opt.pinch_open_m - d) / (opt.pinch_open_m - opt.pinch_close_m)))

@@ -69,8 +69,11 @@ class SeedTable:
         for (_, rows, _), q, pw, p2, w2 in zip(self.fingers, self._q, self._pw, self._p2, self._w2):
             g = goal[rows].reshape(-1)
             cost = p2 - 2.0 * (pw @ g) + float(w2 @ (g * g))
-            best = np.argpartition(cost, k - 1)[:k] if k < len(cost) else np.arange(len(cost))
-            best = best[np.argsort(cost[best])]
+            if k == 1:
+                best = np.array([np.argmin(cost)])
+            else:
+                best = np.argpartition(cost, k - 1)[:k] if k < len(cost) else np.arange(len(cost))
+                best = best[np.argsort(cost[best])]
             out.append((q[best], np.sqrt(np.maximum(cost[best], 0.0) / (w2.sum() / 3))))
         return out
 

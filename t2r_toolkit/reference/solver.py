@@ -25,12 +25,14 @@ REDETECT_STEP = 0.08
 """[rad] after the joints moved this far within a frame the collision rows are found anew, not re-linearised."""
 LM_DAMPING_MAX = 10.0
 """Ceiling of the adaptive Levenberg-Marquardt damping (the task costs are in hand lengths and radians)."""
-RETRY_BAND_M = (2.5e-4, 5e-3)
-"""[m] a cold-started finger this far from its targets (weighted RMS) is tried from its next seeds: just short of
-them usually means another branch of the finger's IK (LEAP's thumb) reaches them."""
+RETRY_BAND_M = (2.5e-4, 2.5e-3)
+"""[m] a cold-started finger this far from its targets (weighted RMS) is tried from other seeds: just short of them
+usually means another branch of the finger's IK (LEAP's thumb) reaches them (on random reachable LEAP poses such
+fingers end 0.25-2.7 mm short; on human inputs at LEAP's scale the fingers that do not reach end 3-4.4 mm off)."""
 RETRY_SEEDS = 3
-"""Seeds tried for such a finger, each with ``first_iterations``: the nearest of the ``RETRY_POOL`` nearest whose
-joints differ from its solution by more than ``RETRY_APART_RAD`` (the same branch would end where it did)."""
+"""Seeds tried in all (each with ``first_iterations``): for each such finger, the nearest of its ``RETRY_POOL``
+nearest whose joints differ from its solution by more than ``RETRY_APART_RAD`` (the same branch would end where it
+did)."""
 RETRY_POOL = 64
 RETRY_APART_RAD = 0.5
 COLD_PENETRATION_M = 5e-4
@@ -265,11 +267,13 @@ class LevenbergMarquardt:
         if not missed:
             return done
         nearest = self.seeds.nearest(targets, T_base, RETRY_POOL)
-        for f in missed:
+        tries = RETRY_SEEDS
+        for f in sorted(missed, key=lambda f: errors[f]):  # the nearest misses first: most likely another branch
             adr = self.seeds.fingers[f][0]
             pool = nearest[f][0]
             other = np.abs(pool - data.qpos[adr]).max(axis=1) > RETRY_APART_RAD  # another branch, not this one
-            for q in pool[other][:RETRY_SEEDS]:
+            for q in pool[other][:tries]:
+                tries -= 1
                 kept = data.qpos.copy()
                 data.qpos[adr] = q
                 self._couple(data.qpos)
