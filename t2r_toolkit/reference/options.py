@@ -82,10 +82,10 @@ class RetargetOptions:
     """[rad] stop iterating a frame once the largest joint step is below this."""
     tolerance_m: float = 2.5e-4
     """[m] stop iterating a frame once every weighted keypoint is this close to its target."""
-    converged: float = 3e-3
+    converged: float = 1e-3
     """Stop iterating a frame once an iteration lowers the objective by less than this fraction (a compromise
-    between unreachable targets has been found). On LEAP human inputs 3e-3 (was 1e-3) runs 2.1 iterations a frame
-    instead of 2.35 at scale 1.25 (1.8 instead of 2.2 at 1.6) for a median fingertip error within 0.07 mm."""
+    between unreachable targets has been found). 3e-3 would save 10-20 % of the iterations on LEAP with a fixed
+    wrist (fingertip error within 0.07 mm) but costs 3.6 mm of median fingertip error with a free wrist."""
     max_step: float = 0.15
     """[rad] (or [m] for slides) largest joint step of one iteration: keeps the collision rows' linearisation valid
     (a finger moves at most about a centimetre per iteration) and cold starts from tunnelling through fingers."""

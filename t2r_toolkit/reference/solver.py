@@ -44,14 +44,25 @@ class LevenbergMarquardt:
 
     def _residual(self, jacobian: bool = True) -> tuple[np.ndarray | None, np.ndarray, float, float, np.ndarray | None]:
         """Stacked weighted task Jacobians W and errors e (mink's), their LM term, the objective, and the keypoint
-        errors (n, 3) [m], at the current configuration. With one fused keypoint task and ``jacobian=False``, W is
-        None (`_with_jacobian` adds it while the configuration has not moved): a trial step needs only its cost,
-        and the Jacobian is the larger part of a residual."""
+        errors (n, 3) [m], at the current configuration. With ``jacobian=False``, W is None (`_with_jacobian` adds
+        it while the configuration has not moved): a trial step needs only its cost, and the Jacobian is the larger
+        part of a residual."""
         conf = self.configuration
         self._aim_frame_tasks()
         if len(self.tasks) == 1 and not jacobian and isinstance(self.tasks[0], KeypointTask):
             e, mu = self.tasks[0].compute_qp_error(conf)
             W = None
+        elif not jacobian:  # several tasks, their weighted errors alone (mink's _weighted_residual, less W)
+            es, mu = [], 0.0
+            for task in self.tasks:
+                if isinstance(task, KeypointTask):
+                    et, m = task.compute_qp_error(conf)
+                else:
+                    et = task.cost * (-task.gain * task.compute_error(conf))
+                    m = task.lm_damping * float(et @ et)
+                es.append(et)
+                mu += m
+            W, e = None, np.concatenate(es)
         elif len(self.tasks) == 1:
             W, e, mu = self.tasks[0].compute_qp_residual(conf)
         else:
@@ -78,7 +89,12 @@ class LevenbergMarquardt:
         """``res`` of `_residual` with its Jacobian, computed now if it was left out (at the same configuration)."""
         if res[0] is not None:
             return res
-        return (self.tasks[0].weighted_jacobian(self.configuration), *res[1:])
+        conf = self.configuration
+        if len(self.tasks) == 1:
+            return (self.tasks[0].weighted_jacobian(conf), *res[1:])
+        W = np.vstack([task.weighted_jacobian(conf) if isinstance(task, KeypointTask)
+                       else task.cost[:, None] * task.compute_jacobian(conf) for task in self.tasks])
+        return (W, *res[1:])
 
     def objective(self) -> tuple[np.ndarray, np.ndarray]:
         """(H, c) of one IK step at the current configuration, as ``mink.build_ik`` assembles them (stacked weighted
@@ -158,7 +174,7 @@ class LevenbergMarquardt:
     def _forward(self, jacobians: bool = True) -> None:
         """Forward kinematics of the current qpos (mink's ``Configuration.update``); without ``jacobians`` the
         frames only (``mj_kinematics``, not ``mj_comPos``: a trial step's cost needs no Jacobian)."""
-        if jacobians or self.model.neq or len(self.tasks) > 1:  # several tasks: a trial's residual has its Jacobian
+        if jacobians or self.model.neq:
             self.configuration.update()
         else:
             mujoco.mj_kinematics(self.model, self.configuration.data)
