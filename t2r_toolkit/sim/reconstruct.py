@@ -123,12 +123,14 @@ class Reconstructor:
         held = self.mode == "tracked" or (self.mode == "guided" and self.t >= self.guide_after)
         if held and object_pose is None:
             raise T2RError(f"{self.mode} reconstruction needs the object pose every frame")
-        self.scene.set_targets(self.data.ctrl[None], np.concatenate([q_target, q_base_target])[None])
-        model, data = self.model, self.data
+        model, data, scene = self.model, self.data, self.scene
+        # the scene's set_targets for this one world: hand joints clipped to their limits (np.clip's arithmetic)
+        target = np.minimum(np.maximum(np.concatenate([q_target, q_base_target]), scene.lower), scene.upper)
+        data.ctrl[scene.actuators] = target
         substeps = max(1, round(dt / model.opt.timestep))
         step = mujoco.mj_step
         if held:
-            hold = self.scene.object_q(object_pose)  # once per frame, not per substep
+            hold = self._object_q(object_pose)  # once per frame, not per substep
             object_qpos, object_qvel = self._object_qpos, self._object_qvel
             for _ in range(substeps):
                 object_qpos[:] = hold
@@ -148,6 +150,16 @@ class Reconstructor:
         body = self.scene.object_body
         pose = np.concatenate([self.data.xpos[body], self.data.xquat[body]])
         return ContactState(self.t, forces >= self.threshold, forces, pose, 1000 * (time.perf_counter() - start))
+
+    def _object_q(self, pose: np.ndarray) -> np.ndarray:
+        """The scene's `object_q` of one pose (7,), with the same arithmetic and less overhead."""
+        scene = self.scene
+        if not scene.object_free:
+            return scene.object_q(pose)
+        q = np.array(pose, float)
+        quat = q[3:]
+        quat /= np.sqrt(np.add.reduce(quat * quat))  # np.linalg.norm(axis=-1)'s arithmetic
+        return q
 
     def run(self, t: np.ndarray, q: np.ndarray, q_base: np.ndarray, object_pose: np.ndarray | None) -> Reconstruction:
         """A whole trajectory at the timestamps ``t (T,)``: targets ``q (T, dof)``, ``q_base (T, 6)``, poses (T, 7)."""
