@@ -258,17 +258,18 @@ def run_reachable(leap: Leap, seed: int) -> tuple[dict, list[str]]:
         methods = [ours, *others]
         inputs = [robot_inputs(leap, ours, q) for q in q_traj]
         for m in methods[s % len(methods):] + methods[:s % len(methods)]:
-            rows = methods_all.setdefault(m.name, {"ms": [], "err": [], "family": m.family})
+            rows = methods_all.setdefault(m.name, {"ms": [], "cpu": [], "err": [], "family": m.family})
             qs = []
             for k, (kp_op, kp_base, _) in enumerate(inputs):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 qs.append(m.step(kp_op, kp_base))
                 if k >= WARMUP:
+                    rows["cpu"].append(1e3 * (time.thread_time() - c0))
                     rows["ms"].append(1e3 * (time.perf_counter() - t0))
             for (_, _, tips), qm in list(zip(inputs, qs))[WARMUP:]:
                 rows["err"].append(1e3 * np.linalg.norm(leap.tips(qm) - tips, axis=1).max())
-    return {name: {"family": v["family"], "ms_per_frame": stats(v["ms"]), "tip_error_mm": stats(v["err"])}
-            for name, v in methods_all.items()}, skipped
+    return {name: {"family": v["family"], "ms_per_frame": stats(v["ms"]), "cpu_ms_per_frame": stats(v["cpu"]),
+                   "tip_error_mm": stats(v["err"])} for name, v in methods_all.items()}, skipped
 
 
 def run_human(leap: Leap, keypoints: np.ndarray, scale: float, passes: int = 3) -> dict:
@@ -282,14 +283,16 @@ def run_human(leap: Leap, keypoints: np.ndarray, scale: float, passes: int = 3) 
 
     first: dict = {}
     times: dict[str, list[float]] = {}
+    cpu: dict[str, list[float]] = {}
     for p in range(passes):
         fresh = methods()
         for m in fresh[p % len(fresh):] + fresh[:p % len(fresh)]:
             qs = []
             for k, kp in enumerate(keypoints):  # the peers' convention: the operator frame is the URDF base frame
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 qs.append(m.step(kp, kp))
                 if k >= WARMUP:
+                    cpu.setdefault(m.name, []).append(1e3 * (time.thread_time() - c0))
                     times.setdefault(m.name, []).append(1e3 * (time.perf_counter() - t0))
             first.setdefault(m.name, (m, qs))
     out = {}
@@ -303,6 +306,7 @@ def run_human(leap: Leap, keypoints: np.ndarray, scale: float, passes: int = 3) 
             ff.append(a)
             fp.append(b)
         out[m.name] = {"family": m.family, "tip_error_mm": stats(err), "ms_per_frame": stats(ms),
+                       "cpu_ms_per_frame": stats(cpu[name]),
                        "finger_finger_penetrating_frames": int(np.sum(np.array(ff) > PENETRATION_M)),
                        "finger_palm_penetrating_frames": int(np.sum(np.array(fp) > PENETRATION_M)),
                        "max_finger_finger_penetration_mm": 1e3 * float(np.max(ff)), "frames": len(err)}
@@ -361,11 +365,11 @@ def run_noisy(seed: int) -> dict:
                            "ratio_to_warm_frame": float(np.median(cold_cpu) / np.median(warm_cpu))}}
 
 
-def ratios(section: dict, ours: str = "ours") -> dict:
-    """Our median ms/frame over each peer's, from the same run (under 1: ours is faster)."""
-    mine = section[ours]["ms_per_frame"]["median"]
-    return {name: round(mine / r["ms_per_frame"]["median"], 3) for name, r in section.items()
-            if r["family"] != Ours.family}
+def ratios(section: dict, key: str = "ms_per_frame", ours: str = "ours") -> dict:
+    """Our median ms/frame over each peer's, from the same run (under 1: ours is faster); ``key``: wall-clock or
+    CPU time (``cpu_ms_per_frame``: the thread's, which a loaded machine's descheduling does not inflate)."""
+    mine = section[ours][key]["median"]
+    return {name: round(mine / r[key]["median"], 3) for name, r in section.items() if r["family"] != Ours.family}
 
 
 def table(result: dict) -> str:
@@ -385,8 +389,9 @@ def table(result: dict) -> str:
                          f"{r['tip_error_mm']['p95']:9.1f} {r['finger_finger_penetrating_frames']:14d} "
                          f"{r['finger_palm_penetrating_frames']:12d}")
     for key in ("reachable", "human_peer_scale", "human_our_scale"):
-        pairs = ", ".join(f"{k} {v:.2f}" for k, v in result["ratios"][key].items())
-        lines.append(f"ours / peer ms ({key}): {pairs}")
+        for kind in ("ratios", "cpu_ratios"):
+            pairs = ", ".join(f"{k} {v:.2f}" for k, v in result[kind][key].items())
+            lines.append(f"ours / peer {'wall' if kind == 'ratios' else 'CPU'} ms ({key}): {pairs}")
     n = result["noisy_tracking"]
     lines += ["", f"noisy tracking ({n['frames']} frames: jitter, {n['outliers_injected']} outliers, dropouts, 2 re-locks), "
               "ours:",
@@ -425,12 +430,14 @@ def main() -> None:
         "human_peer_scale": run_human(leap, keypoints, PEER_SCALE),
         "human_our_scale": run_human(leap, keypoints, our_scale),
         "noisy_tracking": run_noisy(args.seed),
-        "timing": ("wall-clock per frame (time.perf_counter), each method's whole sequences in turn; cold starts "
-                   "also as the thread's CPU time"),
+        "timing": ("per frame, wall-clock (time.perf_counter, ms_per_frame) and the thread's CPU time "
+                   "(time.thread_time, cpu_ms_per_frame), each method's whole sequences in turn"),
         "skipped": skipped,
         "seconds": round(time.time() - t0, 1),
     }
-    result["ratios"] = {key: ratios(result[key]) for key in ("reachable", "human_peer_scale", "human_our_scale")}
+    sections = ("reachable", "human_peer_scale", "human_our_scale")
+    result["ratios"] = {key: ratios(result[key]) for key in sections}
+    result["cpu_ratios"] = {key: ratios(result[key], "cpu_ms_per_frame") for key in sections}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(table(result))

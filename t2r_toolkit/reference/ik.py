@@ -346,7 +346,8 @@ class KinematicReference(LevenbergMarquardt):
         rows = self._rows_of_human
         if opt.pinch and THUMB_TIP in rows and self._pinch_tips:
             dv = kp[self._pinch_tips] - kp[THUMB_TIP]  # all fingertips at once: most frames pinch none
-            near = np.nonzero(np.einsum("ij,ij->i", dv, dv) < opt.pinch_open_m ** 2)[0]
+            dv *= dv
+            near = np.nonzero(dv[:, 0] + dv[:, 1] + dv[:, 2] < opt.pinch_open_m ** 2)[0]
             thumb = rows[THUMB_TIP]
             thumb_shift, total = np.zeros(3), 0.0
             for human in (self._pinch_tips[i] for i in near):
