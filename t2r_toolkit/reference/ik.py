@@ -223,8 +223,8 @@ class KinematicReference(LevenbergMarquardt):
         self._dof_is_qpos = model.nq == model.nv and np.array_equal(self._dof_qpos, np.arange(model.nv))
         self._some_unweighted = len(self._weighted_rows) < len(spec.keypoints)
         self._rows_at: tuple[bytes, tuple] | None = None
-        self.collision_rows = 0
         """The collision rows' configuration (qpos, mocap bytes) and the rows (see `_collision_rows`)."""
+        self.collision_rows = 0
         self._q_rest_dof = self.q_rest[self._dof_qpos]
         self._no_rows = np.zeros((0, model.nv))
         self._max_step = np.full(model.nv, opt.max_step)

@@ -102,6 +102,8 @@ class ContactAvoidanceLimit(mink.Limit):
         for a, b in ignore:
             self._ignored[a, b] = self._ignored[b, a] = True
         self._rest_ignored = self._ignored.copy()
+        self.version = 0
+        """Counts the changes of the pairs let through (rows found before a change are stale)."""
         self._filtering = bool(len(self.ignore_keys))
         self.last_rows = 0
         self.last_dist = np.zeros(0)
@@ -126,9 +128,13 @@ class ContactAvoidanceLimit(mink.Limit):
         """Let the pairs between ``geoms_a`` and ``geoms_b`` through (no rows) or avoid them again (pairs that touch
         in the rest pose stay ignored)."""
         a, b = np.ix_(np.asarray(geoms_a, int), np.asarray(geoms_b, int))
-        self._ignored[a, b] = passing | self._rest_ignored[a, b]
+        ignored = passing | self._rest_ignored[a, b]
+        if np.array_equal(self._ignored[a, b], ignored):
+            return
+        self._ignored[a, b] = ignored
         self._ignored[b.T, a.T] = self._ignored[a, b].T
         self._filtering = bool(self._ignored.any())
+        self.version += 1
 
     def contacts(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The selected contacts within the detection distance: geom ids (m, 2), dist (m,), midpoints (m, 3),

@@ -217,10 +217,10 @@ class LevenbergMarquardt:
         return qpos if self._dof_is_qpos else qpos[self._dof_qpos]
 
     def _collision_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """G, h of the collision limit now, and each row's distance [m]. Found once per configuration (and object
-        pose): a frame's last penetration check is the next frame's first query."""
+        """G, h of the collision limit now, and each row's distance [m]. Found once per configuration (object and
+        fixture poses, pairs let through): a frame's last penetration check is the next frame's first query."""
         data = self.configuration.data
-        at = data.qpos.tobytes()
+        at = data.qpos.tobytes() + self.collision.version.to_bytes(8, "little")
         if self.model.nmocap:
             at += data.mocap_pos.tobytes() + data.mocap_quat.tobytes()
         if self._rows_at is None or self._rows_at[0] != at:
