@@ -8,7 +8,6 @@ none), and ``t_host`` [s], `time.time()` when the host received it.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,7 +25,7 @@ class Frame:
     @property
     def t(self) -> float:
         """The best timestamp: the device's when it has one, else the host's."""
-        return self.t_host if math.isnan(self.t_device) else self.t_device  # math: np.isnan costs ~1 us a call
+        return self.t_host if np.isnan(self.t_device) else self.t_device
 
 
 @dataclass(frozen=True)
