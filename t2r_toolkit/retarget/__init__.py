@@ -12,7 +12,7 @@
 
 DEFAULT = "kinematic:contact"
 """The retargeter `t2r collect`, `t2r eval`, `t2r replay` and `t2r export` use unless told otherwise: the best measured
-one that ships (object-aware: on the README's synthetic pick, F1 against the human's touch 63 % vs 20 % for
+one that ships (object-aware: on the README's synthetic pick, F1 against the human's touch 62 % vs 19 % for
 ``kinematic``, the hand motion alone). A distilled student that beats it on held-out demonstrations replaces it."""
 
 
