@@ -3,7 +3,9 @@
 One synthetic pick demonstration is retargeted once per hand; the benchmark then times `Reconstructor.run` over
 it at the evaluation rate (30 Hz frames) for several physics steps, and `mj_step` alone on the same scene, in
 the same run. The bound it shows: at 30 Hz frames and a 2 ms step a frame is 17 physics steps, so the frame rate
-can never exceed raw_steps_per_s / 17.
+can never exceed raw_steps_per_s / 17 (raw: the scene stepped from the first frame's state, the hand not touching
+anything, so cheaper steps than the run's); and the share of a run's own time outside ``mj_step`` (each call
+timed).
 
     python benchmarks/bench_reconstruct.py [--repeats 5] [--out benchmarks/results/reconstruct.json]
 """
@@ -33,6 +35,40 @@ RATE_HZ = 30.0
 TIMESTEPS = (0.002, 0.004, 0.008)
 
 
+def in_step_share(rec: Reconstructor, t: np.ndarray, ref, poses: np.ndarray) -> float:
+    """Share of one `Reconstructor.run`'s CPU time (this thread's: a loaded machine's descheduling is not counted)
+    spent inside ``mj_step``, timed call by call; the timer's own cost, measured on an empty call, is taken off the
+    run's total. The rest is Python around the physics, and ``mj_fwdPosition``/``mj_sensorPos`` once a frame for
+    the held object's sensors."""
+    real, inside, calls, clock = mujoco.mj_step, [0.0], [0], time.thread_time
+
+    def timed(model, data):
+        start = clock()
+        real(model, data)
+        inside[0] += clock() - start
+        calls[0] += 1
+
+    def empty(model, data):
+        start = clock()
+        inside[0] += clock() - start
+        calls[0] += 1
+
+    n = 5000
+    start = clock()
+    for _ in range(n):
+        empty(None, None)
+    per_call = (clock() - start) / n
+    inside[0], calls[0] = 0.0, 0
+    mujoco.mj_step = timed
+    try:
+        start = clock()
+        rec.run(t, ref.q, ref.q_base, poses)
+        total = clock() - start
+    finally:
+        mujoco.mj_step = real
+    return inside[0] / max(total - calls[0] * per_call, inside[0])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeats", type=int, default=5)
@@ -59,32 +95,39 @@ def main() -> None:
         row = {}
         for ts in TIMESTEPS:
             rec.model.opt.timestep = ts
-            runs, contacts = [], None
+            runs, cpu, contacts = [], [], None
             for _ in range(args.repeats):
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.thread_time()
                 out = rec.run(t, ref.q, ref.q_base, poses)
                 runs.append(len(t) / (time.perf_counter() - start))
+                cpu.append(len(t) / (time.thread_time() - start_cpu))
                 contacts = out.contact
+            share = min(in_step_share(rec, t, ref, poses) for _ in range(3))
             substeps = round(1 / RATE_HZ / ts)
             data = mujoco.MjData(rec.model)
             rec.reset(ref.q[0], ref.q_base[0], poses[0])
             data = rec.data
             n = 3000
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.thread_time()
             for _ in range(n):
                 mujoco.mj_step(rec.model, data)
             raw_steps = n / (time.perf_counter() - start)
+            raw_cpu = n / (time.thread_time() - start_cpu)
             row[f"{ts * 1000:g}ms"] = {
                 "substeps_per_frame": substeps, "frames_per_s_median": float(np.median(runs)),
                 "frames_per_s_p5": float(np.percentile(runs, 5)), "raw_steps_per_s": raw_steps,
+                "cpu_frames_per_s_median": float(np.median(cpu)), "cpu_raw_steps_per_s": raw_cpu,
+                "in_run_step_share": share, "outside_step_share": 1.0 - share,
                 "bound_frames_per_s": raw_steps / substeps, "contact_frames_per_region": contacts.sum(0).tolist()}
         rec.model.opt.timestep = TIMESTEPS[0]
         results["hands"][name] = row
         print(f"{name}:")
         for key, r in row.items():
-            print(f"  step {key:>5}: {r['frames_per_s_median']:7.0f} frames/s (p5 {r['frames_per_s_p5']:.0f}); "
+            print(f"  step {key:>5}: {r['frames_per_s_median']:7.0f} frames/s (p5 {r['frames_per_s_p5']:.0f}; "
+                  f"{r['cpu_frames_per_s_median']:.0f} by CPU time, raw {r['cpu_raw_steps_per_s']:.0f} steps/s); "
                   f"raw mj_step {r['raw_steps_per_s']:.0f}/s -> bound {r['bound_frames_per_s']:.0f} frames/s at "
-                  f"{r['substeps_per_frame']} substeps; goal {goal:.0f}")
+                  f"{r['substeps_per_frame']} substeps; in the run {100 * r['outside_step_share']:.0f} % of the "
+                  f"time outside mj_step; goal {goal:.0f}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2))
     print(f"wrote {args.out}")

@@ -258,17 +258,18 @@ def run_reachable(leap: Leap, seed: int) -> tuple[dict, list[str]]:
         methods = [ours, *others]
         inputs = [robot_inputs(leap, ours, q) for q in q_traj]
         for m in methods[s % len(methods):] + methods[:s % len(methods)]:
-            rows = methods_all.setdefault(m.name, {"ms": [], "err": [], "family": m.family})
+            rows = methods_all.setdefault(m.name, {"ms": [], "cpu": [], "err": [], "family": m.family})
             qs = []
             for k, (kp_op, kp_base, _) in enumerate(inputs):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 qs.append(m.step(kp_op, kp_base))
                 if k >= WARMUP:
+                    rows["cpu"].append(1e3 * (time.thread_time() - c0))
                     rows["ms"].append(1e3 * (time.perf_counter() - t0))
             for (_, _, tips), qm in list(zip(inputs, qs))[WARMUP:]:
                 rows["err"].append(1e3 * np.linalg.norm(leap.tips(qm) - tips, axis=1).max())
-    return {name: {"family": v["family"], "ms_per_frame": stats(v["ms"]), "tip_error_mm": stats(v["err"])}
-            for name, v in methods_all.items()}, skipped
+    return {name: {"family": v["family"], "ms_per_frame": stats(v["ms"]), "cpu_ms_per_frame": stats(v["cpu"]),
+                   "tip_error_mm": stats(v["err"])} for name, v in methods_all.items()}, skipped
 
 
 def run_human(leap: Leap, keypoints: np.ndarray, scale: float, passes: int = 3) -> dict:
@@ -282,14 +283,16 @@ def run_human(leap: Leap, keypoints: np.ndarray, scale: float, passes: int = 3) 
 
     first: dict = {}
     times: dict[str, list[float]] = {}
+    cpu: dict[str, list[float]] = {}
     for p in range(passes):
         fresh = methods()
         for m in fresh[p % len(fresh):] + fresh[:p % len(fresh)]:
             qs = []
             for k, kp in enumerate(keypoints):  # the peers' convention: the operator frame is the URDF base frame
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 qs.append(m.step(kp, kp))
                 if k >= WARMUP:
+                    cpu.setdefault(m.name, []).append(1e3 * (time.thread_time() - c0))
                     times.setdefault(m.name, []).append(1e3 * (time.perf_counter() - t0))
             first.setdefault(m.name, (m, qs))
     out = {}
@@ -303,6 +306,7 @@ def run_human(leap: Leap, keypoints: np.ndarray, scale: float, passes: int = 3) 
             ff.append(a)
             fp.append(b)
         out[m.name] = {"family": m.family, "tip_error_mm": stats(err), "ms_per_frame": stats(ms),
+                       "cpu_ms_per_frame": stats(cpu[name]),
                        "finger_finger_penetrating_frames": int(np.sum(np.array(ff) > PENETRATION_M)),
                        "finger_palm_penetrating_frames": int(np.sum(np.array(fp) > PENETRATION_M)),
                        "max_finger_finger_penetration_mm": 1e3 * float(np.max(ff)), "frames": len(err)}
@@ -311,32 +315,61 @@ def run_human(leap: Leap, keypoints: np.ndarray, scale: float, passes: int = 3) 
 
 def run_noisy(seed: int) -> dict:
     """The tracker-noise stream of ``tests/test_reacquisition.py`` (jitter, outliers, dropouts, two 0.2 m re-locks)
-    through ours: the largest per-frame step of the joint targets, held frames, and each re-acquisition's cost."""
+    through ours (free wrist): the largest per-frame step of the joint targets and of the base (wrist), held frames,
+    each re-acquisition's cost, and cold starts (a reset, then one frame: the first frame of a stream)."""
     import sys
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from t2r_toolkit.retarget.contract import Observation
-    from t2r_toolkit.retarget.kinematic import KinematicRetargeter
-    from t2r_toolkit.types import HandMotionFrame
-    from tests.test_reacquisition import noisy_stream
+    from tests.test_reacquisition import base_steps, noisy_stream
 
     t, keypoints, wrists, outliers = noisy_stream(seed=seed)
     r = KinematicRetargeter("leap")
+
+    def push(k: int):
+        frame = HandMotionFrame(t_device=t[k], t_host=t[k], wrist=wrists[k], keypoints=keypoints[k])
+        return r.push(Observation(float(t[k]), frame))
+
     out, ms = [], []
     for k in range(len(t)):
-        frame = HandMotionFrame(t_device=t[k], t_host=t[k], wrist=wrists[k], keypoints=keypoints[k])
         t0 = time.perf_counter()
-        out.append(r.push(Observation(float(t[k]), frame)))
+        out.append(push(k))
         ms.append(1e3 * (time.perf_counter() - t0))
     q = np.array([o.q for o in out])
+    move_m, turn_rad = base_steps(np.array([o.base_pose for o in out]))
     status = np.array([o.status for o in out])
     missing = np.isnan(keypoints).any(axis=(1, 2))
     held = np.isin(status, ("held", "rejected"))
+    # cold starts (a new stream: reset, then one frame), wall and CPU time, against the warm frames between them
+    usable = [k for k in range(len(t)) if np.isfinite(keypoints[k]).all()]
+    cold_wall, cold_cpu, warm_cpu = [], [], []
+    for start in usable[:400:25]:
+        r.reset()
+        w0, c0 = time.perf_counter(), time.thread_time()
+        push(start)
+        cold_wall.append(1e3 * (time.perf_counter() - w0))
+        cold_cpu.append(1e3 * (time.thread_time() - c0))
+        for k in range(start + 1, start + 11):
+            c0 = time.thread_time()
+            push(k)
+            warm_cpu.append(1e3 * (time.thread_time() - c0))
     return {"frames": len(t), "largest_step_rad": float(np.abs(np.diff(q, axis=0)).max()),
-            "step_bound_rad": r.max_joint_step, "held": int(held.sum()), "held_without_keypoints": int(missing.sum()),
+            "step_bound_rad": r.max_joint_step,
+            "largest_base_step_m": float(move_m.max()), "largest_base_step_rad": float(turn_rad.max()),
+            "base_step_bound": {"m": r.max_base_step[0], "rad": r.max_base_step[1]},
+            "held": int(held.sum()), "held_without_keypoints": int(missing.sum()),
             "held_with_keypoints": int((held & ~missing).sum()), "outliers_injected": len(outliers),
             "reacquired": int((status == "reacquired").sum()),
-            "reacquire_ms": [round(m, 2) for m, s in zip(ms, status) if s == "reacquired"], "ms": stats(ms)}
+            "reacquire_ms": [round(m, 2) for m, s in zip(ms, status) if s == "reacquired"], "ms": stats(ms),
+            "cold_start": {"starts": len(cold_cpu), "wall_ms": stats(cold_wall), "cpu_ms": stats(cold_cpu),
+                           "warm_frame_cpu_ms": stats(warm_cpu),
+                           "ratio_to_warm_frame": float(np.median(cold_cpu) / np.median(warm_cpu))}}
+
+
+def ratios(section: dict, key: str = "ms_per_frame", ours: str = "ours") -> dict:
+    """Our median ms/frame over each peer's, from the same run (under 1: ours is faster); ``key``: wall-clock or
+    CPU time (``cpu_ms_per_frame``: the thread's, which a loaded machine's descheduling does not inflate)."""
+    mine = section[ours][key]["median"]
+    return {name: round(mine / r[key]["median"], 3) for name, r in section.items() if r["family"] != Ours.family}
 
 
 def table(result: dict) -> str:
@@ -355,12 +388,20 @@ def table(result: dict) -> str:
             lines.append(f"  {name:28s} {r['ms_per_frame']['median']:9.3f} {r['tip_error_mm']['median']:15.1f} "
                          f"{r['tip_error_mm']['p95']:9.1f} {r['finger_finger_penetrating_frames']:14d} "
                          f"{r['finger_palm_penetrating_frames']:12d}")
+    for key in ("reachable", "human_peer_scale", "human_our_scale"):
+        for kind in ("ratios", "cpu_ratios"):
+            pairs = ", ".join(f"{k} {v:.2f}" for k, v in result[kind][key].items())
+            lines.append(f"ours / peer {'wall' if kind == 'ratios' else 'CPU'} ms ({key}): {pairs}")
     n = result["noisy_tracking"]
     lines += ["", f"noisy tracking ({n['frames']} frames: jitter, {n['outliers_injected']} outliers, dropouts, 2 re-locks), "
               "ours:",
               f"  largest joint step {n['largest_step_rad']:.3f} rad (bound {n['step_bound_rad']:.2f}), held "
               f"{n['held']} ({n['held_without_keypoints']} without keypoints), re-acquired {n['reacquired']} at "
-              f"{', '.join(f'{m:.1f}' for m in n['reacquire_ms'])} ms"]
+              f"{', '.join(f'{m:.1f}' for m in n['reacquire_ms'])} ms",
+              f"  largest base step {1e3 * n['largest_base_step_m']:.1f} mm / {n['largest_base_step_rad']:.3f} rad "
+              f"(bound {1e3 * n['base_step_bound']['m']:.0f} mm / {n['base_step_bound']['rad']:.2f} rad); cold start "
+              f"median {n['cold_start']['cpu_ms']['median']:.1f} ms CPU ({n['cold_start']['wall_ms']['median']:.1f} ms "
+              f"wall, {n['cold_start']['ratio_to_warm_frame']:.1f} warm frames) over {n['cold_start']['starts']}"]
     if result["skipped"]:
         lines += ["", "skipped: " + "; ".join(result["skipped"])]
     return "\n".join(lines)
@@ -389,9 +430,14 @@ def main() -> None:
         "human_peer_scale": run_human(leap, keypoints, PEER_SCALE),
         "human_our_scale": run_human(leap, keypoints, our_scale),
         "noisy_tracking": run_noisy(args.seed),
+        "timing": ("per frame, wall-clock (time.perf_counter, ms_per_frame) and the thread's CPU time "
+                   "(time.thread_time, cpu_ms_per_frame), each method's whole sequences in turn"),
         "skipped": skipped,
         "seconds": round(time.time() - t0, 1),
     }
+    sections = ("reachable", "human_peer_scale", "human_our_scale")
+    result["ratios"] = {key: ratios(result[key]) for key in sections}
+    result["cpu_ratios"] = {key: ratios(result[key], "cpu_ms_per_frame") for key in sections}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(table(result))

@@ -99,6 +99,25 @@ def matrix_to_pose(T: np.ndarray) -> np.ndarray:
     return np.concatenate([T[:3, 3], quat])
 
 
+def limit_pose_step(previous: np.ndarray, pose: np.ndarray, max_m: float, max_rad: float) -> np.ndarray | None:
+    """``pose`` (7,) moved from ``previous`` (7,) by at most ``max_m`` [m] (position) and ``max_rad`` [rad]
+    (rotation, along the shortest arc); None when it is within both bounds already."""
+    d = pose[:3] - previous[:3]
+    move = math.sqrt(float(d @ d))
+    rotvec = quat_error_rotvec(np.asarray(pose[3:], float), np.asarray(previous[3:], float))  # in previous's frame
+    angle = math.sqrt(float(rotvec @ rotvec))
+    if move <= max_m and angle <= max_rad:
+        return None
+    out = np.array(pose, float)
+    if move > max_m:
+        out[:3] = previous[:3] + d * (max_m / move)
+    if angle > max_rad:
+        step = np.empty(4)
+        mujoco.mju_axisAngle2Quat(step, rotvec / angle, max_rad)
+        out[3:] = quat_mul(previous[3:], step)
+    return out
+
+
 def invert(T: np.ndarray) -> np.ndarray:
     out = np.eye(4)
     out[:3, :3] = T[:3, :3].T

@@ -8,6 +8,7 @@ none), and ``t_host`` [s], `time.time()` when the host received it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,7 +26,7 @@ class Frame:
     @property
     def t(self) -> float:
         """The best timestamp: the device's when it has one, else the host's."""
-        return self.t_host if np.isnan(self.t_device) else self.t_device
+        return self.t_host if math.isnan(self.t_device) else self.t_device  # math: np.isnan costs ~1 us a call
 
 
 @dataclass(frozen=True)

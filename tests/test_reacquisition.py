@@ -4,8 +4,11 @@ held."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
+from t2r_toolkit.geometry import pose_to_matrix, quat_angle
 from t2r_toolkit.reference.options import RetargetOptions
 from t2r_toolkit.retarget.contract import Observation
 from t2r_toolkit.retarget.kinematic import REACQUIRE_ITERATIONS, KinematicRetargeter
@@ -13,16 +16,18 @@ from t2r_toolkit.types import HandMotionFrame
 from tests.test_reference import human_keypoints
 
 RELOCKS = (200, 420)
-"""Frames at which the tracker re-locks 0.2 m away (the wrist jumps and stays)."""
+"""Frames at which the tracker re-locks 0.2 m away and turned by 0.6 rad (the wrist jumps and stays)."""
+RELOCK_TURN_RAD = 0.6
 
 
 def noisy_stream(T: int = 600, seed: int = 0):
     """A hand curling and opening at 30 Hz with MediaPipe-like trouble: 4 mm per-keypoint jitter, one-frame finger
-    outliers of 3-8 cm, dropout bursts of 3-9 frames (NaN), and two tracker re-locks that move the wrist 0.2 m."""
+    outliers of 3-8 cm, dropout bursts of 3-9 frames (NaN), and two tracker re-locks that move the wrist 0.2 m and
+    turn it by 0.6 rad."""
     rng = np.random.default_rng(seed)
     t = np.arange(T) / 30
     keypoints, wrists, outliers = np.zeros((T, 21, 3)), np.zeros((T, 7)), []
-    offset = np.zeros(3)
+    offset, turn = np.zeros(3), 0.0
     drops = []
     for k in range(T):
         kp = human_keypoints(tuple(0.5 + 0.45 * np.sin(2 * np.pi * t[k] / 3.0 + np.arange(5))))
@@ -36,8 +41,10 @@ def noisy_stream(T: int = 600, seed: int = 0):
             drops.append((k, int(rng.integers(3, 10))))
         if k in RELOCKS:
             offset = offset + 0.2 * np.array([0.6, -0.8, 0.0])
+            turn += RELOCK_TURN_RAD
         keypoints[k] = kp
-        wrists[k] = [0.3 + 0.05 * np.sin(t[k]) + offset[0], offset[1], 0.25 + 0.03 * np.cos(t[k]) + offset[2], 1, 0, 0, 0]
+        wrists[k] = [0.3 + 0.05 * np.sin(t[k]) + offset[0], offset[1], 0.25 + 0.03 * np.cos(t[k]) + offset[2],
+                     np.cos(turn / 2), 0, 0, np.sin(turn / 2)]
     for k, n in drops:
         keypoints[k:k + n] = np.nan
     return t, keypoints, wrists, outliers
@@ -53,6 +60,10 @@ def test_a_noisy_stream_never_steps_past_the_frame_bound_and_relocks_quickly():
     q = np.array([o.q for o in out])
     steps = np.abs(np.diff(q, axis=0)).max(axis=1)
     assert steps.max() <= bound + 1e-9
+    # the base (wrist) output too: it moves and turns at most one frame's bound, and catches up after a re-lock
+    move_m, turn_rad = base_steps(np.array([o.base_pose for o in out]))
+    assert move_m.max() <= r.max_base_step[0] + 1e-9 and turn_rad.max() <= r.max_base_step[1] + 1e-9
+    assert move_m.max() > 0.9 * r.max_base_step[0] and turn_rad.max() > 0.9 * r.max_base_step[1]  # the bound acted
     status = np.array([o.status for o in out])
     missing = np.isnan(keypoints).any(axis=(1, 2))
     # held: every frame without keypoints, the re-locks' two confirmation frames, and the outliers beyond the bound
@@ -66,6 +77,16 @@ def test_a_noisy_stream_never_steps_past_the_frame_bound_and_relocks_quickly():
     for k, lock in zip(relocked, RELOCKS):
         assert lock < k <= lock + 2 + missing[lock:lock + 12].sum()  # within the confirmation frames (and a dropout)
         assert out[k].timing["iterations"] <= REACQUIRE_ITERATIONS  # a warm start, not a many-seed cold start
+        # caught up with the wrist a few frames later: 0.2 m and 0.6 rad at 0.05 m a frame, plus any held frames
+        later = k + 6 + held[k:k + 6].sum()
+        want = pose_to_matrix(wrists[later]) @ r.reference.T_wrist_base
+        assert np.linalg.norm(out[later].base_pose[:3] - want[:3, 3]) < 0.005
+
+
+def base_steps(base_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame moves [m] and turns [rad] of base poses (T, 7)."""
+    return (np.linalg.norm(np.diff(base_pose[:, :3], axis=0), axis=1),
+            quat_angle(base_pose[1:, 3:], base_pose[:-1, 3:]))
 
 
 def test_a_one_frame_outlier_is_held_once_and_not_taken_as_a_relock():
@@ -91,3 +112,32 @@ def test_after_a_dropout_the_hand_may_have_moved_further():
                                                            wrist=np.array([0.0, 0, 0, 1, 0, 0, 0]), keypoints=p))).status
                 for k, p in enumerate(frames)]
     assert statuses[-1] == "ok" and statuses[1:-1] == ["held"] * 10
+
+
+COLD_START_MS = 15.0
+"""Median CPU time of a cold start allowed here: the goal is 5 ms (an idle core: ~2.5 ms); the bound leaves room for a
+loaded 2-core machine, where the old many-seed cold start took 35-115 ms. CPU time (the thread's), because a
+loaded machine deschedules a process for tens of milliseconds of wall time at random."""
+
+
+def test_a_cold_start_costs_a_few_warm_frames():
+    """The first frame after a reset (a new stream) is seeded from a table and solved in a few iterations: its median
+    over several cold starts is a handful of warm frames, not the 100-200 of a many-seed search."""
+    t, keypoints, wrists, _ = noisy_stream(T=240, seed=3)
+    usable = [k for k in range(len(t)) if np.isfinite(keypoints[k]).all()]
+    r = KinematicRetargeter("leap", RetargetOptions(wrist="free"))
+
+    def push(k) -> float:
+        start = time.thread_time()
+        r.push(Observation(float(t[k]), HandMotionFrame(t_device=t[k], t_host=t[k], wrist=wrists[k],
+                                                        keypoints=keypoints[k])))
+        return 1e3 * (time.thread_time() - start)
+
+    cold, warm = [], []
+    for start in usable[:200:25]:  # 8 cold starts, each followed by 10 warm frames
+        r.reset()
+        cold.append(push(start))
+        warm += [push(k) for k in range(start + 1, start + 11) if k in usable]
+    assert len(cold) == 8
+    assert np.median(cold) < COLD_START_MS, (np.round(cold, 1), np.median(warm))
+    assert np.median(cold) < 12 * np.median(warm), (np.round(cold, 1), np.median(warm))

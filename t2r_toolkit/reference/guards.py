@@ -228,7 +228,8 @@ class KeypointGuard:
               frames: float) -> str | None:
         """Why ``kp`` (and ``wrist``) is a jump from ``last`` over ``frames`` frames, or None when it is not."""
         step = kp[self.used] - last[self.used]
-        jump = math.sqrt(float(np.max(np.einsum("ij,ij->i", step, step))))
+        step *= step
+        jump = math.sqrt(float((step[:, 0] + step[:, 1] + step[:, 2]).max()))
         if jump > self.jump_m * frames:
             return f"keypoint jump of {jump:.3f} m"
         if self.check_wrist and last_wrist is not None and wrist is not None:

@@ -46,6 +46,7 @@ from t2r_toolkit.reference.collision import collision_groups
 from t2r_toolkit.reference.fixtures import Fixtures
 from t2r_toolkit.reference.limits import ContactAvoidanceLimit, KeypointTask
 from t2r_toolkit.reference.options import RetargetOptions
+from t2r_toolkit.reference.seeds import SeedTable
 from t2r_toolkit.reference.solver import LevenbergMarquardt
 from t2r_toolkit.reference.surface import ObjectSurface, add_object, tip_surface_points
 from t2r_toolkit.sim.objects import FIXTURE_BODY, OBJECT_BODY
@@ -134,6 +135,8 @@ class KinematicReference(LevenbergMarquardt):
             self.surface = ObjectSurface(obstacle)
         self.human_index = np.array([kp.human for kp in spec.keypoints])
         self._rows_of_human = {int(h): r for r, h in enumerate(self.human_index)}
+        self._pinch_tips = [h for h in FINGER_TIPS if h in self._rows_of_human]
+        """MANO indices of the fingertips the pinch projection may close onto the thumb."""
         """human keypoint index -> row of the targets (the pinch projection looks rows up by keypoint)."""
         self.frames = self._frames()
         self.configuration = mink.Configuration(model)
@@ -195,7 +198,9 @@ class KinematicReference(LevenbergMarquardt):
         self._finger_parts = self._fingers()
         self._weighted_rows = np.array([r for r, kp in enumerate(spec.keypoints) if kp.weight > 0], int)
         self._keypoint_error: np.ndarray | None = None
-        self._finger_weight = np.array([np.sqrt(np.sum(weights[rows] ** 2)) for _, rows in self._finger_parts])
+        self.seeds = SeedTable(model, self.q_rest, self.hand.qpos_adr, self.hand.lower, self.hand.upper, self.frames,
+                               self._finger_parts, base, weights, self.couplings)
+        """Cold-start seeds: per finger, the nearest of many FK samples."""
         tips = [r for r, kp in enumerate(spec.keypoints) if kp.human in TIPS and kp.weight > 0]
         names = {THUMB_TIP: "thumb", **FINGER_TIPS}
         self._contact_rows = [(r, int(spec.keypoints[r].human), names[int(spec.keypoints[r].human)]) for r in tips
@@ -215,6 +220,11 @@ class KinematicReference(LevenbergMarquardt):
             if model.jnt_limited[j] and int(model.jnt_type[j]) in scalar:
                 self._qlo[model.jnt_dofadr[j]], self._qhi[model.jnt_dofadr[j]] = model.jnt_range[j]
         self._dof_qpos = np.array([model.jnt_qposadr[model.dof_jntid[v]] for v in range(model.nv)])
+        self._dof_is_qpos = model.nq == model.nv and np.array_equal(self._dof_qpos, np.arange(model.nv))
+        self._some_unweighted = len(self._weighted_rows) < len(spec.keypoints)
+        self._rows_at: tuple[bytes, tuple] | None = None
+        """The collision rows' configuration (qpos, mocap bytes) and the rows (see `_collision_rows`)."""
+        self.collision_rows = 0
         self._q_rest_dof = self.q_rest[self._dof_qpos]
         self._no_rows = np.zeros((0, model.nv))
         self._max_step = np.full(model.nv, opt.max_step)
@@ -250,17 +260,17 @@ class KinematicReference(LevenbergMarquardt):
             name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body)
             mj.body(name).add_site(name=f"{SURFACE_SITE_PREFIX}{k}", pos=local.tolist(), size=[0.002, 0, 0], group=4)
 
-    def _fingers(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Per finger with keypoints: (qpos addresses of its hand joints, its keypoint rows)."""
+    def _fingers(self) -> list[tuple[np.ndarray, np.ndarray, tuple[int, ...]]]:
+        """Per finger with keypoints: (qpos addresses of its hand joints, its keypoint rows, its collision geoms)."""
         model, out = self.model, []
         frame_body = [model.site_bodyid[i] if kind == "site" else i for kind, i in self.frames]
         hand_adr = set(self.hand.qpos_adr.tolist())
-        for bodies in self.groups.finger_bodies.values():
+        for name, bodies in self.groups.finger_bodies.items():
             adr = [int(model.jnt_qposadr[j]) for j in range(model.njnt) if model.jnt_bodyid[j] in bodies
                    and int(model.jnt_qposadr[j]) in hand_adr]
             rows = [r for r, b in enumerate(frame_body) if b in bodies]
             if adr and rows:
-                out.append((np.array(adr), np.array(rows)))
+                out.append((np.array(adr), np.array(rows), self.groups.fingers.get(name, ())))
         return out
 
     def _object_bodies(self) -> set[int]:
@@ -313,7 +323,7 @@ class KinematicReference(LevenbergMarquardt):
         return matrix_to_pose(root_pose_from_base_joints(np.asarray(q_base, float), self.T_root0) @ self.T_root_base)
 
     def cold_start(self) -> None:
-        """Solve the next frame as a cold start (several seeds, the current pose first)."""
+        """Solve the next frame as a cold start (each finger from the nearest seed of `seeds`, or where it is)."""
         self._cold = True
 
     @property
@@ -334,12 +344,14 @@ class KinematicReference(LevenbergMarquardt):
         targets = kp[self.human_index] * opt.scale
         pinch: dict[str, float] = {}
         rows = self._rows_of_human
-        if opt.pinch and THUMB_TIP in rows:
+        if opt.pinch and THUMB_TIP in rows and self._pinch_tips:
+            dv = kp[self._pinch_tips] - kp[THUMB_TIP]  # all fingertips at once: most frames pinch none
+            dv *= dv
+            near = np.nonzero(dv[:, 0] + dv[:, 1] + dv[:, 2] < opt.pinch_open_m ** 2)[0]
             thumb = rows[THUMB_TIP]
             thumb_shift, total = np.zeros(3), 0.0
-            for human, finger in FINGER_TIPS.items():
-                if human not in rows:
-                    continue
+            for human in (self._pinch_tips[i] for i in near):
+                finger = FINGER_TIPS[human]
                 dv = kp[human] - kp[THUMB_TIP]
                 d = math.sqrt(float(dv @ dv))
                 w = min(1.0, max(0.0, (opt.pinch_open_m - d) / (opt.pinch_open_m - opt.pinch_close_m)))
@@ -429,15 +441,15 @@ class KinematicReference(LevenbergMarquardt):
         self._cold = False
         # the QP's bounds keep the joints inside their limits; clip against rounding, and say so if it mattered
         hand_q = data.qpos[self.hand.qpos_adr]
-        q = np.clip(hand_q, self.hand.lower, self.hand.upper)
-        clipped = not np.array_equal(q, hand_q)
+        q = np.minimum(np.maximum(hand_q, self.hand.lower), self.hand.upper)  # np.clip, without its overhead
+        clipped = bool((q != hand_q).any())
         data.qpos[self.hand.qpos_adr] = q
         self._couple(data.qpos)  # mimic joints follow a clipped leader
         q_base = base_pose = None
         if self.floating:
             base_q = data.qpos[self.base_qpos_adr]
-            q_base = np.clip(base_q, self._base_lo, self._base_hi)
-            clipped |= not np.array_equal(q_base, base_q)
+            q_base = np.minimum(np.maximum(base_q, self._base_lo), self._base_hi)
+            clipped |= bool((q_base != base_q).any())
             data.qpos[self.base_qpos_adr] = q_base
             self._q_base_prev = q_base
         elif self.free:  # a rigid wrist: the base is the wrist through the mount, its joints in closed form
@@ -450,11 +462,12 @@ class KinematicReference(LevenbergMarquardt):
             self.configuration.update()
             err = np.linalg.norm(self.keypoint_positions() - targets, axis=1)
         else:
-            err = np.sqrt(np.einsum("ij,ij->i", self._keypoint_error, self._keypoint_error))
+            sq = self._keypoint_error * self._keypoint_error
+            err = np.sqrt(sq[:, 0] + sq[:, 1] + sq[:, 2])
         if self.floating:
             base_pose = matrix_to_pose(body_matrix(data, self.hand.base_body_id))
         error = float(err[self._error_rows].max()) if len(self._error_rows) else 0.0
-        rows = self.collision.last_rows if self.collision is not None else 0
+        rows = self.collision_rows
         return StepResult(q=q.copy(), q_base=q_base, base_pose=base_pose, iterations=done, error_m=error,
                           ik_ms=1e3 * (time.perf_counter() - t0), collision_rows=rows, pinch=pinch, contact=contact)
 
@@ -464,6 +477,13 @@ class KinematicReference(LevenbergMarquardt):
         if self.floating:
             return np.eye(4)
         return None if wrist_pose is None else self.T_ik_wrist0 @ invert(pose_to_matrix(wrist_pose))
+
+    def base_output(self, base_pose: np.ndarray, previous: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(q_base (6,), base_pose (7,)) of a free wrist's base body at world pose ``base_pose``: the floating-base
+        joints (inside their ranges, angles unwrapped towards ``previous``) and the pose they give."""
+        T_world_root = pose_to_matrix(base_pose) @ invert(self.T_root_base)
+        q_base = np.clip(base_joints_from_pose(T_world_root, self.T_root0, previous), self._base_lo, self._base_hi)
+        return q_base, matrix_to_pose(root_pose_from_base_joints(q_base, self.T_root0) @ self.T_root_base)
 
     def _contact_targets(self, targets: np.ndarray, keypoints_wrist: np.ndarray, T_ik_wrist: np.ndarray,
                          T_obj: np.ndarray) -> dict[str, float]:

@@ -29,6 +29,10 @@ class KeypointTask(mink.Task):
         self._body_rows = np.array([r for r, (kind, _) in enumerate(frames) if kind == "body"], int)
         self.targets = np.zeros((len(frames), 3))
         self._jac = np.zeros((self.k, model.nv))
+        self._jac_rows = [(mujoco.mj_jacSite if kind == "site" else mujoco.mj_jacBody, self._jac[3 * r:3 * r + 3], i)
+                          for r, (kind, i) in enumerate(frames)]
+        """(MuJoCo Jacobian function, the rows of the Jacobian it fills, site or body id) per frame."""
+        self._cost_column = self.cost[:, None]
 
     def set_targets(self, targets: np.ndarray) -> None:
         """World positions (n, 3) [m] for the frames, in task order."""
@@ -55,16 +59,13 @@ class KeypointTask(mink.Task):
         return weighted_error, self.lm_damping * float(weighted_error @ weighted_error)
 
     def weighted_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
-        return self.cost[:, None] * self.compute_jacobian(configuration)
+        return self._cost_column * self.compute_jacobian(configuration)
 
     def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
-        model, data, jac = self.model, configuration.data, self._jac
-        for row, (kind, i) in enumerate(self.frames):
-            if kind == "site":
-                mujoco.mj_jacSite(model, data, jac[3 * row:3 * row + 3], None, i)
-            else:
-                mujoco.mj_jacBody(model, data, jac[3 * row:3 * row + 3], None, i)
-        return jac
+        model, data = self.model, configuration.data
+        for jacobian, rows, i in self._jac_rows:
+            jacobian(model, data, rows, None, i)
+        return self._jac
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -94,16 +95,20 @@ class ContactAvoidanceLimit(mink.Limit):
         """(ngeom,) [m]: a pair keeps the larger of its two geoms' values."""
         self.push = np.zeros(model.ngeom, bool) if push is None else np.asarray(push, bool)
         """(ngeom,): a pair with one of these geoms is pushed out to its minimum distance, not only out of contact."""
+        self._any_push = bool(self.push.any())
         self.ignore_keys = np.array(sorted(a * model.ngeom + b for a, b in ignore), int)
         self._ignored = np.zeros((model.ngeom, model.ngeom), bool)
         """ignored[a, b]: the pair is ignored (both orders; a table lookup, np.isin costs ~20 us a call)."""
         for a, b in ignore:
             self._ignored[a, b] = self._ignored[b, a] = True
         self._rest_ignored = self._ignored.copy()
+        self.version = 0
+        """Counts the changes of the pairs let through (rows found before a change are stale)."""
         self._filtering = bool(len(self.ignore_keys))
         self.last_rows = 0
         self.last_dist = np.zeros(0)
         self._none = (np.zeros((0, 2), int), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
+        self._no_rows = (np.zeros((0, model.nv)), np.zeros(0), np.zeros(0))
         self._dmin = float(self.min_distance[0]) if np.all(self.min_distance == self.min_distance[0]) else None
         self._native = bool(np.all(model.geom_condim[model.geom_contype > 0] == 1)) and not mujoco.mj_isSparse(model)
         """Rows from mj_makeConstraint (the IK model's contacts are frictionless and its Jacobians dense)."""
@@ -123,9 +128,13 @@ class ContactAvoidanceLimit(mink.Limit):
         """Let the pairs between ``geoms_a`` and ``geoms_b`` through (no rows) or avoid them again (pairs that touch
         in the rest pose stay ignored)."""
         a, b = np.ix_(np.asarray(geoms_a, int), np.asarray(geoms_b, int))
-        self._ignored[a, b] = passing | self._rest_ignored[a, b]
+        ignored = passing | self._rest_ignored[a, b]
+        if np.array_equal(self._ignored[a, b], ignored):
+            return
+        self._ignored[a, b] = ignored
         self._ignored[b.T, a.T] = self._ignored[a, b].T
         self._filtering = bool(self._ignored.any())
+        self.version += 1
 
     def contacts(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The selected contacts within the detection distance: geom ids (m, 2), dist (m,), midpoints (m, 3),
@@ -156,7 +165,13 @@ class ContactAvoidanceLimit(mink.Limit):
         return r[m:] - r[:m]
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> mink.limits.Constraint:
-        data, model = configuration.data, self.model
+        G, h, _ = self.rows_now(configuration.data, dt)
+        return mink.limits.Constraint(G=G, h=h) if len(h) else mink.limits.Constraint()
+
+    def rows_now(self, data: mujoco.MjData, dt: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The limit's rows at the current kinematics (``mj_kinematics`` and ``mj_comPos`` done): G (m, nv), h (m,)
+        of ``G dq <= h``, and each contact's distance (m,) [m] (m = 0 when no pair is near)."""
+        model = self.model
         if self._native:
             # condim-1 contacts: mj_makeConstraint writes exactly these rows (d(dist)/dq) as dense efc_J, in C
             mujoco.mj_collision(model, data)
@@ -178,13 +193,20 @@ class ContactAvoidanceLimit(mink.Limit):
             J = self.rows(data, geoms, dist, mid, normal) if len(dist) else None
         self.last_rows = len(dist)
         self.last_dist = dist
-        self.penetrating = bool(np.any(dist < 0))
         if not len(dist):
-            return mink.limits.Constraint()
+            self.penetrating = False
+            return self._no_rows
+        self.penetrating = bool(dist.min() < 0)
         G = -J
         dmin = self._dmin if self._dmin is not None else \
             np.maximum(self.min_distance[geoms[:, 0]], self.min_distance[geoms[:, 1]])
-        inside = np.where(self.push[geoms[:, 0]] | self.push[geoms[:, 1]], self.gain * (dist - dmin),
-                          np.where(dist < 0, self.gain * dist, 0.0))
-        h = np.where(dist > dmin, self.gain * (dist - dmin), inside) / dt
-        return mink.limits.Constraint(G=G, h=h)
+        # gain (dist - dmin) while apart, 0 inside dmin, gain dist when penetrating (dmin >= 0); a pair with a push
+        # geom inside dmin: gain (dist - dmin), back out to it
+        h = self.gain * (np.maximum(dist - dmin, 0.0) + np.minimum(dist, 0.0))
+        if self._any_push:
+            pushed = (self.push[geoms[:, 0]] | self.push[geoms[:, 1]]) & (dist <= dmin)
+            if pushed.any():
+                h = np.where(pushed, self.gain * (dist - dmin), h)
+        if dt != 1.0:
+            h = h / dt
+        return G, h, dist

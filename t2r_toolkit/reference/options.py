@@ -75,20 +75,17 @@ class RetargetOptions:
     iterations: int = 3
     """Most solver iterations per frame (warm-started); fewer once the keypoints are within ``tolerance_m``, the
     objective gains less than ``converged`` or a step is below ``step_tolerance``."""
-    first_iterations: int = 100
-    """Iterations per seed of a cold start (the first frame, and after a reset or re-acquisition)."""
-    cold_tolerance_m: float = 5e-4
-    """A cold start stops trying seeds once every finger's keypoints are this close [m]."""
-    cold_seeds: int = 8
-    """A cold start solves from this many seeds (rest, mid-range, then random) and keeps, finger by finger, the best:
-    joint limits give single-seed IK local minima on strongly flexed fingers."""
+    first_iterations: int = 10
+    """Iterations of a cold start (the first frame, and after a reset), from each finger's nearest seed of a table
+    of forward-kinematics samples (`SeedTable`) or its current pose."""
     step_tolerance: float = 2e-4
     """[rad] stop iterating a frame once the largest joint step is below this."""
     tolerance_m: float = 2.5e-4
     """[m] stop iterating a frame once every weighted keypoint is this close to its target."""
     converged: float = 1e-3
     """Stop iterating a frame once an iteration lowers the objective by less than this fraction (a compromise
-    between unreachable targets has been found)."""
+    between unreachable targets has been found). 3e-3 would save 10-20 % of the iterations on LEAP with a fixed
+    wrist (fingertip error within 0.07 mm) but costs 3.6 mm of median fingertip error with a free wrist."""
     max_step: float = 0.15
     """[rad] (or [m] for slides) largest joint step of one iteration: keeps the collision rows' linearisation valid
     (a finger moves at most about a centimetre per iteration) and cold starts from tunnelling through fingers."""
@@ -105,6 +102,12 @@ class RetargetOptions:
     """A keypoint moving more than this [m] from the last accepted frame is a jump: the output is held."""
     wrist_jump_m: float = 0.15
     """The same for the wrist position [m] (free wrist)."""
+    max_base_step_m: float = 0.05
+    """[m] the most the base (wrist) output moves in one frame (free wrist), after holds and re-acquisitions too:
+    the output catches up with the wrist over a few frames. The synthetic demonstrations' wrist moves up to 20 mm
+    a frame at 30 Hz (1.5 m/s at this bound)."""
+    max_base_step_rad: float = 0.3
+    """[rad] the same for the base's rotation (the demonstrations' wrist turns up to 0.10 rad a frame at 30 Hz)."""
     max_held: int = 15
     """After this many consecutive held frames: a jump is accepted as a re-acquisition; missing keypoints
     mark the frames rejected (the output stays held)."""
@@ -120,7 +123,7 @@ class RetargetOptions:
             raise OptionsError(f"retarget option scale must be at most {MAX_SCALE:g}, got {self.scale!r}")
         positive = ("pinch_close_m", "pinch_open_m", "contact_close_m", "contact_open_m", "collision_detection_m",
                     "collision_gain", "jump_m", "wrist_jump_m", "step_tolerance", "limit_gain", "max_step",
-                    "tolerance_m", "converged")
+                    "tolerance_m", "converged", "max_base_step_m", "max_base_step_rad")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise OptionsError(f"retarget option {name} must be > 0, got {getattr(self, name)!r}")
@@ -147,8 +150,8 @@ class RetargetOptions:
                             ("keypoints", ("all", "tips"))):
             if getattr(self, name) not in valid:
                 raise OptionsError(f"retarget option {name} must be one of {', '.join(valid)}, got {getattr(self, name)!r}")
-        if min(self.iterations, self.first_iterations, self.max_held, self.cold_seeds) < 1:
-            raise OptionsError("iterations, first_iterations, cold_seeds and max_held must be >= 1")
+        if min(self.iterations, self.first_iterations, self.max_held) < 1:
+            raise OptionsError("iterations, first_iterations and max_held must be >= 1")
 
     def resolved(self, spec: HandSpec) -> RetargetOptions:
         """These options with every None replaced by the hand file's ``[retarget]`` default."""

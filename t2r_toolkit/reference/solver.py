@@ -8,14 +8,15 @@ state this mixin reads (configuration, tasks, collision limit, damping, posture 
 
 from __future__ import annotations
 
-import itertools
 import logging
+import math
 
 import daqp
 import mink
 import mujoco
 import numpy as np
 
+from t2r_toolkit.geometry import body_matrix
 from t2r_toolkit.reference.limits import UNBOUNDED_BELOW, KeypointTask
 
 log = logging.getLogger(__name__)
@@ -24,8 +25,18 @@ REDETECT_STEP = 0.08
 """[rad] after the joints moved this far within a frame the collision rows are found anew, not re-linearised."""
 LM_DAMPING_MAX = 10.0
 """Ceiling of the adaptive Levenberg-Marquardt damping (the task costs are in hand lengths and radians)."""
+RETRY_BAND_M = (2.5e-4, 2.5e-3)
+"""[m] a cold-started finger this far from its targets (weighted RMS) is tried from other seeds: just short of them
+usually means another branch of the finger's IK (LEAP's thumb) reaches them (on random reachable LEAP poses such
+fingers end 0.25-2.7 mm short; on human inputs at LEAP's scale the fingers that do not reach end 3-4.4 mm off)."""
+RETRY_SEEDS = 3
+"""Seeds tried in all (each with ``first_iterations``): for each such finger, the nearest of its ``RETRY_POOL``
+nearest whose joints differ from its solution by more than ``RETRY_APART_RAD`` (the same branch would end where it
+did)."""
+RETRY_POOL = 64
+RETRY_APART_RAD = 0.5
 COLD_PENETRATION_M = 5e-4
-"""A cold-start solution penetrating deeper than this [m] is not used when a collision-free seed exists."""
+"""A cold-start seed penetrating deeper than this [m] is not used (see `SeedTable.seed`)."""
 
 
 class LevenbergMarquardt:
@@ -33,14 +44,25 @@ class LevenbergMarquardt:
 
     def _residual(self, jacobian: bool = True) -> tuple[np.ndarray | None, np.ndarray, float, float, np.ndarray | None]:
         """Stacked weighted task Jacobians W and errors e (mink's), their LM term, the objective, and the keypoint
-        errors (n, 3) [m], at the current configuration. With one fused keypoint task and ``jacobian=False``, W is
-        None (`_with_jacobian` adds it while the configuration has not moved): a trial step needs only its cost,
-        and the Jacobian is the larger part of a residual."""
+        errors (n, 3) [m], at the current configuration. With ``jacobian=False``, W is None (`_with_jacobian` adds
+        it while the configuration has not moved): a trial step needs only its cost, and the Jacobian is the larger
+        part of a residual."""
         conf = self.configuration
         self._aim_frame_tasks()
         if len(self.tasks) == 1 and not jacobian and isinstance(self.tasks[0], KeypointTask):
             e, mu = self.tasks[0].compute_qp_error(conf)
             W = None
+        elif not jacobian:  # several tasks, their weighted errors alone (mink's _weighted_residual, less W)
+            es, mu = [], 0.0
+            for task in self.tasks:
+                if isinstance(task, KeypointTask):
+                    et, m = task.compute_qp_error(conf)
+                else:
+                    et = task.cost * (-task.gain * task.compute_error(conf))
+                    m = task.lm_damping * float(et @ et)
+                es.append(et)
+                mu += m
+            W, e = None, np.concatenate(es)
         elif len(self.tasks) == 1:
             W, e, mu = self.tasks[0].compute_qp_residual(conf)
         else:
@@ -53,7 +75,7 @@ class LevenbergMarquardt:
             W, e = np.vstack(Ws), np.concatenate(es)
         cost = float(e @ e)
         if self._posture_w2 is not None:
-            d = conf.data.qpos[self._dof_qpos] - self._q_rest_dof
+            d = self._dof_values() - self._q_rest_dof
             cost += float(self._posture_w2 @ (d * d))
         task = self.keypoint_tasks[0]
         if isinstance(task, KeypointTask):
@@ -67,7 +89,12 @@ class LevenbergMarquardt:
         """``res`` of `_residual` with its Jacobian, computed now if it was left out (at the same configuration)."""
         if res[0] is not None:
             return res
-        return (self.tasks[0].weighted_jacobian(self.configuration), *res[1:])
+        conf = self.configuration
+        if len(self.tasks) == 1:
+            return (self.tasks[0].weighted_jacobian(conf), *res[1:])
+        W = np.vstack([task.weighted_jacobian(conf) if isinstance(task, KeypointTask)
+                       else task.cost[:, None] * task.compute_jacobian(conf) for task in self.tasks])
+        return (W, *res[1:])
 
     def objective(self) -> tuple[np.ndarray, np.ndarray]:
         """(H, c) of one IK step at the current configuration, as ``mink.build_ik`` assembles them (stacked weighted
@@ -81,7 +108,7 @@ class LevenbergMarquardt:
         diag = self._lm + mu
         if self._posture_w2 is not None:
             diag = diag + self._posture_w2
-            c += self._posture_w2 * (self.configuration.data.qpos[self._dof_qpos] - self._q_rest_dof)
+            c += self._posture_w2 * (self._dof_values() - self._q_rest_dof)
         H.flat[:: self.model.nv + 1] += diag
         return H, c
 
@@ -114,22 +141,27 @@ class LevenbergMarquardt:
                     q_first[:] = data.qpos
                     h, dist = h0, dist0
                 else:
-                    h, dist = h0 - G @ moved, dist0 - G @ moved
+                    shift = G @ moved
+                    h, dist = h0 - shift, dist0 - shift
             res = self._with_jacobian(res)
             dq = self._qp_step(*self._hessian(*res[:3]), G, h)
             saved = data.qpos.copy()
             mujoco.mj_integratePos(model, data.qpos, dq, 1.0)
-            self.configuration.update()
+            self._forward(jacobians=False)  # the trial's cost needs positions only
             trial = self._residual(jacobian=False)
             if trial[3] > cost * (1 + 1e-9) + 1e-15:
                 # a worse objective is worth it only to get out of a penetration, and only if it really does
                 depth = -float(dist.min()) if dist is not None and len(dist) else 0.0
+                if depth > 0:
+                    self._forward()
                 if not (depth > 0 and self._penetration() < 0.9 * depth):
                     data.qpos[:] = saved
-                    self.configuration.update()
+                    self._forward(jacobians=depth > 0)  # else the Jacobians (cdof) are still those of saved
                     self._keypoint_error = res[4]
                     self._lm = min(self._lm * 4.0, LM_DAMPING_MAX)
                     continue
+            else:
+                self._forward()
             gain, cost, res = cost - trial[3], trial[3], trial
             if dist is not None and len(dist):  # a pair ends (by the rows) at or inside its minimum distance
                 self._pressed = bool((dist - G @ dq).min() < self.options.collision_min_distance_m + 5e-4)
@@ -139,19 +171,29 @@ class LevenbergMarquardt:
                 break
         return done
 
+    def _forward(self, jacobians: bool = True) -> None:
+        """Forward kinematics of the current qpos (mink's ``Configuration.update``); without ``jacobians`` the
+        frames only (``mj_kinematics``, not ``mj_comPos``: a trial step's cost needs no Jacobian)."""
+        if jacobians or self.model.neq:
+            self.configuration.update()
+        else:
+            mujoco.mj_kinematics(self.model, self.configuration.data)
+
     def _close_enough(self) -> bool:
         """Every weighted keypoint within ``tolerance_m`` of its target (as of the last residual)."""
         e = self._keypoint_error
         if e is None:
             return False
-        return bool(np.einsum("ij,ij->i", e, e)[self._weighted_rows].max() < self.options.tolerance_m ** 2)
+        e = e[self._weighted_rows] if self._some_unweighted else e
+        sq = e * e
+        return bool((sq[:, 0] + sq[:, 1] + sq[:, 2]).max() < self.options.tolerance_m ** 2)
 
     def _penetration(self) -> float:
         """Deepest penetration [m] among the avoided pairs now (0 without collision avoidance)."""
         if self.collision is None:
             return 0.0
-        _, dist, _, _ = self.collision.contacts(self.configuration.data)
-        return float(max(0.0, -dist.min())) if len(dist) else 0.0
+        dist = self._collision_rows()[2]
+        return max(0.0, -float(dist.min())) if len(dist) else 0.0
 
     def _aim_frame_tasks(self) -> None:
         """A position-only FrameTask must aim at the frame's own current rotation, or the SE(3) log bends the
@@ -165,16 +207,27 @@ class LevenbergMarquardt:
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint-limit bounds on the step (mink's ``ConfigurationLimit`` as simple bounds): ``gain (limit - q)``."""
-        q = self.configuration.data.qpos[self._dof_qpos]
+        q = self._dof_values()
         gain, step = self.options.limit_gain, self._max_step
         return np.maximum(gain * (self._qlo - q), -step), np.minimum(gain * (self._qhi - q), step)
 
+    def _dof_values(self) -> np.ndarray:
+        """(nv,) the scalar joints' values per dof (qpos itself when every joint is a hinge or slide)."""
+        qpos = self.configuration.data.qpos
+        return qpos if self._dof_is_qpos else qpos[self._dof_qpos]
+
     def _collision_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """G, h of the collision limit now, and each row's distance [m]."""
-        con = self.collision.compute_qp_inequalities(self.configuration, 1.0)
-        if con.inactive:
-            return np.zeros((0, self.model.nv)), np.zeros(0), np.zeros(0)
-        return con.G, con.h, self.collision.last_dist
+        """G, h of the collision limit now, and each row's distance [m]. Found once per configuration (object and
+        fixture poses, pairs let through): a frame's last penetration check is the next frame's first query."""
+        data = self.configuration.data
+        at = data.qpos.tobytes() + self.collision.version.to_bytes(8, "little")
+        if self.model.nmocap:
+            at += data.mocap_pos.tobytes() + data.mocap_quat.tobytes()
+        if self._rows_at is None or self._rows_at[0] != at:
+            self._rows_at = (at, self.collision.rows_now(data))
+        self.collision_rows = len(self._rows_at[1][2])
+        """Rows of the last collision query."""
+        return self._rows_at[1]
 
     def _couple(self, qpos: np.ndarray) -> None:
         """Put the mimic joints of ``qpos`` (in place) on their couplings."""
@@ -206,49 +259,54 @@ class LevenbergMarquardt:
         return np.asarray(x) if exitflag >= 1 else np.zeros(n)
 
     def _cold_solve(self, targets: np.ndarray) -> int:
-        """Solve from several seeds (the current pose, mid-range, random) and keep each finger's joints from the seed
-        that brought its keypoints closest; when that mix makes fingers collide, keep the best collision-free seed."""
-        opt, data, hand = self.options, self.configuration.data, self.hand
-        start = data.qpos.copy()
-        rng = np.random.default_rng(0)
+        """A cold start: each finger from its nearest seed of the table (`SeedTable`) or where it is, whichever
+        puts its keypoints closer to ``targets``, avoiding seeds that penetrate deeper than ``COLD_PENETRATION_M``;
+        then up to ``first_iterations``. A finger that ends just short of its targets (``RETRY_BAND_M``: another
+        branch of its IK may reach them) is tried from its next-nearest seeds too."""
+        data, model, opt = self.configuration.data, self.model, self.options
+        T_base = body_matrix(data, self.hand.base_body_id)
 
-        def seeds():
-            yield start[hand.qpos_adr].copy()
-            yield 0.5 * (hand.lower + hand.upper)
-            while True:  # random seeds, collision-free where the hand allows it
-                for _ in range(20):
-                    seed = rng.uniform(hand.lower, hand.upper)
-                    data.qpos[hand.qpos_adr] = seed
-                    self._couple(data.qpos)
-                    self.configuration.update()
-                    if self._penetration() == 0.0:
-                        break
-                yield seed
+        def penetrating(qpos: np.ndarray) -> np.ndarray:
+            data.qpos[:] = qpos
+            mujoco.mj_kinematics(model, data)
+            geoms, dist, _, _ = self.collision.contacts(data)
+            return geoms[dist < -COLD_PENETRATION_M]
 
-        mixed = start.copy()
-        best_err = np.full(len(self._finger_parts), np.inf)
-        solutions: list[tuple[float, float, np.ndarray]] = []  # (penetration, error, qpos)
-        total = 0
-        for seed in itertools.islice(seeds(), opt.cold_seeds):
-            data.qpos[:] = start
-            data.qpos[hand.qpos_adr] = seed
-            self._couple(data.qpos)
-            self.configuration.update()
-            total += self._iterate(opt.first_iterations)
-            err = np.linalg.norm(self.keypoint_positions() - targets, axis=1)
-            solutions.append((self._penetration(), float(err.max()), data.qpos.copy()))
-            for f, (adr, rows) in enumerate(self._finger_parts):
-                e = float(np.sqrt(np.sum((self._weights[rows] * err[rows]) ** 2)))  # the finger's share of the objective
-                if e < best_err[f] - 1e-9:
-                    best_err[f] = e
-                    mixed[adr] = data.qpos[adr]
-            if np.all(best_err < opt.cold_tolerance_m * self._finger_weight):
-                break
-        mixed[self.base_qpos_adr] = data.qpos[self.base_qpos_adr]
-        self._couple(mixed)  # a finger's mimic joints follow the leaders it kept
-        data.qpos[:] = mixed
+        seeded = self.seeds.seed(data.qpos.copy(), targets, T_base, self.keypoint_positions(),
+                                 penetrating if self.collision is not None else None)
+        data.qpos[:] = seeded
         self.configuration.update()
-        if self._penetration() > COLD_PENETRATION_M:
-            data.qpos[:] = min(solutions, key=lambda s: (s[0] > COLD_PENETRATION_M, s[1]))[2]
-            self.configuration.update()
-        return total + self._iterate(opt.first_iterations)
+        done = self._iterate(opt.first_iterations)
+        lo, hi = RETRY_BAND_M
+        errors = self._finger_errors(targets)
+        missed = [f for f, e in enumerate(errors) if lo < e < hi]
+        if not missed:
+            return done
+        nearest = self.seeds.nearest(targets, T_base, RETRY_POOL)
+        tries = RETRY_SEEDS
+        for f in sorted(missed, key=lambda f: errors[f]):  # the nearest misses first: most likely another branch
+            adr = self.seeds.fingers[f][0]
+            pool = nearest[f][0]
+            other = np.abs(pool - data.qpos[adr]).max(axis=1) > RETRY_APART_RAD  # another branch, not this one
+            for q in pool[other][:tries]:
+                tries -= 1
+                kept = data.qpos.copy()
+                data.qpos[adr] = q
+                self._couple(data.qpos)
+                self.configuration.update()
+                done += self._iterate(opt.first_iterations)
+                e = self._finger_errors(targets)
+                if e[f] < errors[f] and (self.collision is None or self._penetration() <= COLD_PENETRATION_M):
+                    errors = e
+                    if e[f] <= lo:
+                        break
+                else:
+                    data.qpos[:] = kept
+                    self.configuration.update()
+        return done
+
+    def _finger_errors(self, targets: np.ndarray) -> np.ndarray:
+        """Weighted RMS distance [m] of each seeded finger's keypoint frames to ``targets`` now."""
+        d = self.keypoint_positions() - targets
+        return np.array([math.sqrt(float(np.sum(self._weights[rows, None] ** 2 * d[rows] ** 2))
+                                   / float(np.sum(self._weights[rows] ** 2))) for _, rows, _ in self.seeds.fingers])

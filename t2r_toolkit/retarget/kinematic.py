@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from t2r_toolkit.errors import T2RError
+from t2r_toolkit.geometry import limit_pose_step
 from t2r_toolkit.hands.spec import HandSpec
 from t2r_toolkit.reference.guards import KeypointGuard
 from t2r_toolkit.retarget.contract import Needs, Observation, RobotTarget, resolve_hand
@@ -83,6 +84,8 @@ class KinematicRetargeter:
         self.filter = _LowPass(opt.lowpass_cutoff_hz or 0.0)
         self.max_joint_step = opt.iterations * opt.max_step
         """[rad] the most a joint target moves in one frame: what a normal frame's iterations can move it."""
+        self.max_base_step = (opt.max_base_step_m, opt.max_base_step_rad)
+        """([m], [rad]) the most the base output (free wrist) moves and turns in one frame."""
         self.needs = Needs(object_pose=obstacle is not None, object_geometry=obstacle is not None)
         """With an obstacle: the object pose every tick (the hand avoids it; contact targets put tips on it)."""
         self.reset()
@@ -131,15 +134,20 @@ class KinematicRetargeter:
             pose = None
         step = self.reference.step(keypoints, wrist if self.free else np.asarray(frame.wrist, float), pose,
                                    iterations=iterations)
-        q = step.q
-        if self._started:  # never more than a normal frame's joint step, also after a hold or a re-acquisition
-            q = self._last.q + np.clip(q - self._last.q, -self.max_joint_step, self.max_joint_step)
+        q, q_base, base_pose = step.q, step.q_base, step.base_pose
+        if self._started:  # never more than a normal frame's step, also after a hold or a re-acquisition
+            bound = self.max_joint_step
+            q = self._last.q + np.minimum(np.maximum(q - self._last.q, -bound), bound)
+            if base_pose is not None and self._last.base_pose is not None:
+                limited = limit_pose_step(self._last.base_pose, base_pose, *self.max_base_step)
+                if limited is not None:
+                    q_base, base_pose = self.reference.base_output(limited, self._last.q_base)
         flags = tuple(f"pinch:{finger}" for finger, w in step.pinch.items() if w >= 0.5)
         flags += tuple(f"contact:{finger}" for finger, w in step.contact.items() if w >= 0.5)
         if step.collision_rows:
             flags += ("collision",)
         self._started = True
-        target = RobotTarget(t=frame.t, q=q, base_pose=step.base_pose, q_base=step.q_base,
+        target = RobotTarget(t=frame.t, q=q, base_pose=base_pose, q_base=q_base,
                              timing={"total_ms": 1e3 * (time.perf_counter() - t0), "ik_ms": step.ik_ms,
                                      "iterations": step.iterations},
                              status=verdict.status, reason=verdict.reason, flags=flags, error_m=step.error_m)

@@ -79,6 +79,11 @@ class Reconstructor:
         self.scene = HandObjectScene(spec, build_task, prefix=ROBOT_PREFIX)
         self.instance, self.model, self.hand = self.scene.instance, self.scene.model, self.scene.hand
         self.data = mujoco.MjData(self.model)
+        # views of the object's joint in this world's state: holding it each physics step writes them directly
+        # (the scene's N-world `hold` indexes (1, nq) rows, a few microseconds a substep)
+        qa, va = self.scene.object_qadr, self.scene.object_vadr
+        self._object_qpos = self.data.qpos[qa[0]:qa[-1] + 1]
+        self._object_qvel = self.data.qvel[va[0]:va[-1] + 1]
         self.mode, self.threshold, self.guide_after = mode, threshold, guide_after
         self.track_task = track_task
         self.tracker = self._new_tracker()
@@ -118,25 +123,43 @@ class Reconstructor:
         held = self.mode == "tracked" or (self.mode == "guided" and self.t >= self.guide_after)
         if held and object_pose is None:
             raise T2RError(f"{self.mode} reconstruction needs the object pose every frame")
-        self.scene.set_targets(self.data.ctrl[None], np.concatenate([q_target, q_base_target])[None])
-        substeps = max(1, round(dt / self.model.opt.timestep))
-        qpos, qvel, _ = self._rows()
-        hold = self.scene.object_q(object_pose)[None] if held else None  # once per frame, not per substep
-        for _ in range(substeps):
-            if held:
-                self.scene.hold(qpos, qvel, hold)
-            mujoco.mj_step(self.model, self.data)
+        model, data, scene = self.model, self.data, self.scene
+        # the scene's set_targets for this one world: hand joints clipped to their limits (np.clip's arithmetic)
+        target = np.minimum(np.maximum(np.concatenate([q_target, q_base_target]), scene.lower), scene.upper)
+        data.ctrl[scene.actuators] = target
+        substeps = max(1, round(dt / model.opt.timestep))
+        step = mujoco.mj_step
         if held:
-            self.scene.hold(qpos, qvel, hold)
-            mujoco.mj_fwdPosition(self.model, self.data)
-            mujoco.mj_sensorPos(self.model, self.data)
-        forces = self.scene.region_forces(self.data.sensordata[None])[0]
+            hold = self._object_q(object_pose)  # once per frame, not per substep
+            object_qpos, object_qvel = self._object_qpos, self._object_qvel
+            for _ in range(substeps):
+                object_qpos[:] = hold
+                object_qvel[:] = 0.0
+                step(model, data)
+            object_qpos[:] = hold
+            object_qvel[:] = 0.0
+            mujoco.mj_fwdPosition(model, data)
+            mujoco.mj_sensorPos(model, data)
+        else:
+            for _ in range(substeps):
+                step(model, data)
+        forces = self.scene.region_forces(data.sensordata[None])[0]
         self.t += substeps * self.model.opt.timestep
         if self.tracker is not None:
             self.tracker.update(self.model, self.data, self.t)
         body = self.scene.object_body
         pose = np.concatenate([self.data.xpos[body], self.data.xquat[body]])
         return ContactState(self.t, forces >= self.threshold, forces, pose, 1000 * (time.perf_counter() - start))
+
+    def _object_q(self, pose: np.ndarray) -> np.ndarray:
+        """The scene's `object_q` of one pose (7,), with the same arithmetic and less overhead."""
+        scene = self.scene
+        if not scene.object_free:
+            return scene.object_q(pose)
+        q = np.array(pose, float)
+        quat = q[3:]
+        quat /= np.sqrt(np.add.reduce(quat * quat))  # np.linalg.norm(axis=-1)'s arithmetic
+        return q
 
     def run(self, t: np.ndarray, q: np.ndarray, q_base: np.ndarray, object_pose: np.ndarray | None) -> Reconstruction:
         """A whole trajectory at the timestamps ``t (T,)``: targets ``q (T, dof)``, ``q_base (T, 6)``, poses (T, 7)."""
