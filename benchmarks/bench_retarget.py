@@ -339,19 +339,26 @@ def run_noisy(seed: int) -> dict:
     status = np.array([o.status for o in out])
     missing = np.isnan(keypoints).any(axis=(1, 2))
     held = np.isin(status, ("held", "rejected"))
-    # cold starts (a new stream: reset, then one frame), wall and CPU time, against the warm frames between them
+    # cold starts (a new stream: reset, then one frame), wall and CPU time, against the warm frames between them, in
+    # both modes
     usable = [k for k in range(len(t)) if np.isfinite(keypoints[k]).all()]
-    cold_wall, cold_cpu, warm_cpu = [], [], []
-    for start in usable[:400:25]:
-        r.reset()
-        w0, c0 = time.perf_counter(), time.thread_time()
-        push(start)
-        cold_wall.append(1e3 * (time.perf_counter() - w0))
-        cold_cpu.append(1e3 * (time.thread_time() - c0))
-        for k in range(start + 1, start + 11):
-            c0 = time.thread_time()
-            push(k)
-            warm_cpu.append(1e3 * (time.thread_time() - c0))
+    cold = {}
+    for mode in ("search", "fast"):
+        r = KinematicRetargeter("leap", RetargetOptions(cold_start=mode))
+        cold_wall, cold_cpu, warm_cpu = [], [], []
+        for start in usable[:400:25]:
+            r.reset()
+            w0, c0 = time.perf_counter(), time.thread_time()
+            push(start)
+            cold_wall.append(1e3 * (time.perf_counter() - w0))
+            cold_cpu.append(1e3 * (time.thread_time() - c0))
+            for k in range(start + 1, start + 11):
+                c0 = time.thread_time()
+                push(k)
+                warm_cpu.append(1e3 * (time.thread_time() - c0))
+        cold[mode] = {"starts": len(cold_cpu), "wall_ms": stats(cold_wall), "cpu_ms": stats(cold_cpu),
+                      "warm_frame_cpu_ms": stats(warm_cpu),
+                      "ratio_to_warm_frame": float(np.median(cold_cpu) / np.median(warm_cpu))}
     return {"frames": len(t), "largest_step_rad": float(np.abs(np.diff(q, axis=0)).max()),
             "step_bound_rad": r.max_joint_step,
             "largest_base_step_m": float(move_m.max()), "largest_base_step_rad": float(turn_rad.max()),
@@ -360,9 +367,7 @@ def run_noisy(seed: int) -> dict:
             "held_with_keypoints": int((held & ~missing).sum()), "outliers_injected": len(outliers),
             "reacquired": int((status == "reacquired").sum()),
             "reacquire_ms": [round(m, 2) for m, s in zip(ms, status) if s == "reacquired"], "ms": stats(ms),
-            "cold_start": {"starts": len(cold_cpu), "wall_ms": stats(cold_wall), "cpu_ms": stats(cold_cpu),
-                           "warm_frame_cpu_ms": stats(warm_cpu),
-                           "ratio_to_warm_frame": float(np.median(cold_cpu) / np.median(warm_cpu))}}
+            "cold_start": cold}
 
 
 def ratios(section: dict, key: str = "ms_per_frame", ours: str = "ours") -> dict:
@@ -399,9 +404,10 @@ def table(result: dict) -> str:
               f"{n['held']} ({n['held_without_keypoints']} without keypoints), re-acquired {n['reacquired']} at "
               f"{', '.join(f'{m:.1f}' for m in n['reacquire_ms'])} ms",
               f"  largest base step {1e3 * n['largest_base_step_m']:.1f} mm / {n['largest_base_step_rad']:.3f} rad "
-              f"(bound {1e3 * n['base_step_bound']['m']:.0f} mm / {n['base_step_bound']['rad']:.2f} rad); cold start "
-              f"median {n['cold_start']['cpu_ms']['median']:.1f} ms CPU ({n['cold_start']['wall_ms']['median']:.1f} ms "
-              f"wall, {n['cold_start']['ratio_to_warm_frame']:.1f} warm frames) over {n['cold_start']['starts']}"]
+              f"(bound {1e3 * n['base_step_bound']['m']:.0f} mm / {n['base_step_bound']['rad']:.2f} rad)"]
+    for mode, c in n["cold_start"].items():
+        lines.append(f"  cold start ({mode}): median {c['cpu_ms']['median']:.1f} ms CPU ({c['wall_ms']['median']:.1f} ms "
+                     f"wall, {c['ratio_to_warm_frame']:.1f} warm frames) over {c['starts']}")
     if result["skipped"]:
         lines += ["", "skipped: " + "; ".join(result["skipped"])]
     return "\n".join(lines)

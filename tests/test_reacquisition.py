@@ -120,12 +120,12 @@ loaded 2-core machine, where the old many-seed cold start took 35-115 ms. CPU ti
 loaded machine deschedules a process for tens of milliseconds of wall time at random."""
 
 
-def test_a_cold_start_costs_a_few_warm_frames():
-    """The first frame after a reset (a new stream) is seeded from a table and solved in a few iterations: its median
-    over several cold starts is a handful of warm frames, not the 100-200 of a many-seed search."""
+def test_a_fast_cold_start_costs_a_few_warm_frames():
+    """With ``cold_start="fast"`` the first frame after a reset (a new stream) is seeded from a table and solved in a
+    few iterations: its median over several cold starts is a handful of warm frames, not the 40-100 of the search."""
     t, keypoints, wrists, _ = noisy_stream(T=240, seed=3)
     usable = [k for k in range(len(t)) if np.isfinite(keypoints[k]).all()]
-    r = KinematicRetargeter("leap", RetargetOptions(wrist="free"))
+    r = KinematicRetargeter("leap", RetargetOptions(wrist="free", cold_start="fast"))
 
     def push(k) -> float:
         start = time.thread_time()

@@ -47,7 +47,7 @@ from t2r_toolkit.reference.fixtures import Fixtures
 from t2r_toolkit.reference.limits import ContactAvoidanceLimit, KeypointTask
 from t2r_toolkit.reference.options import RetargetOptions
 from t2r_toolkit.reference.seeds import SeedTable
-from t2r_toolkit.reference.solver import LevenbergMarquardt
+from t2r_toolkit.reference.solver import FIX_STEP_FRACTION, LevenbergMarquardt
 from t2r_toolkit.reference.surface import ObjectSurface, add_object, tip_surface_points
 from t2r_toolkit.sim.objects import FIXTURE_BODY, OBJECT_BODY
 
@@ -60,8 +60,6 @@ TIPS = (THUMB_TIP, *FINGER_TIPS)
 SURFACE_SITE_PREFIX = "t2r_surface_"
 PENETRATION_TOLERANCE = 2e-4
 """[m] a frame that ends deeper than this in a pair it avoids gets more iterations with fresh collision rows."""
-FIX_STEP_FRACTION = 0.2
-"""Step bound of those iterations, as a fraction of ``max_step``."""
 
 
 # -- the IK ---------------------------------------------------------------------------------------------
@@ -198,8 +196,11 @@ class KinematicReference(LevenbergMarquardt):
         self._finger_parts = self._fingers()
         self._weighted_rows = np.array([r for r, kp in enumerate(spec.keypoints) if kp.weight > 0], int)
         self._keypoint_error: np.ndarray | None = None
+        self._middle = self.q_rest.copy()
+        self._middle[self.hand.qpos_adr] = 0.5 * (self.hand.lower + self.hand.upper)
+        """qpos with the hand joints mid-range: a cold start's first retry for a finger that ends short."""
         self.seeds = SeedTable(model, self.q_rest, self.hand.qpos_adr, self.hand.lower, self.hand.upper, self.frames,
-                               self._finger_parts, base, weights, self.couplings)
+                               self._finger_parts, base, weights, self.couplings, palm=self.groups.palm)
         """Cold-start seeds: per finger, the nearest of many FK samples."""
         tips = [r for r, kp in enumerate(spec.keypoints) if kp.human in TIPS and kp.weight > 0]
         names = {THUMB_TIP: "thumb", **FINGER_TIPS}

@@ -75,9 +75,17 @@ class RetargetOptions:
     iterations: int = 3
     """Most solver iterations per frame (warm-started); fewer once the keypoints are within ``tolerance_m``, the
     objective gains less than ``converged`` or a step is below ``step_tolerance``."""
-    first_iterations: int = 10
-    """Iterations of a cold start (the first frame, and after a reset), from each finger's nearest seed of a table
-    of forward-kinematics samples (`SeedTable`) or its current pose."""
+    first_iterations: int = 100
+    """Iterations per seed of a ``search`` cold start (the first frame, and after a reset)."""
+    cold_start: Literal["search", "fast"] = "search"
+    """search: solve from ``cold_seeds`` seeds (the nearest of a table of forward-kinematics samples per finger, the
+    current pose, mid-range, random) and keep each finger's best: 35-115 ms on LEAP's human inputs. fast: from the
+    table's seed alone, 10 iterations (3-4 ms; retries for a finger just short of its targets), for a live stream's
+    first frame; it misses more of the best compromises on out-of-reach targets (see docs/retargeting.md)."""
+    cold_tolerance_m: float = 5e-4
+    """A search cold start stops trying seeds once every finger's keypoints are this close [m]."""
+    cold_seeds: int = 8
+    """Seeds of a search cold start: joint limits give single-seed IK local minima on strongly flexed fingers."""
     step_tolerance: float = 2e-4
     """[rad] stop iterating a frame once the largest joint step is below this."""
     tolerance_m: float = 2.5e-4
@@ -147,11 +155,12 @@ class RetargetOptions:
         if self.collision_gain > 1 or self.limit_gain > 1:
             raise OptionsError("collision_gain and limit_gain must be in (0, 1]")
         for name, valid in (("wrist", ("free", "fixed")), ("tip_offset", ("origin", "surface")),
+                            ("cold_start", ("search", "fast")),
                             ("keypoints", ("all", "tips"))):
             if getattr(self, name) not in valid:
                 raise OptionsError(f"retarget option {name} must be one of {', '.join(valid)}, got {getattr(self, name)!r}")
-        if min(self.iterations, self.first_iterations, self.max_held) < 1:
-            raise OptionsError("iterations, first_iterations and max_held must be >= 1")
+        if min(self.iterations, self.first_iterations, self.max_held, self.cold_seeds) < 1:
+            raise OptionsError("iterations, first_iterations, cold_seeds and max_held must be >= 1")
 
     def resolved(self, spec: HandSpec) -> RetargetOptions:
         """These options with every None replaced by the hand file's ``[retarget]`` default."""

@@ -5,8 +5,8 @@ A cold start (the first frame, after a reset) used to solve from several seeds (
 finger's best: 35-115 ms on LEAP. Each finger's keypoints depend on its own joints only, so one table of
 ``SAMPLES`` random hand configurations gives every finger ``SAMPLES`` candidate poses at once: the seed is, finger
 by finger, the sample whose keypoint frames (in the base body's frame, weighted as in the IK) lie closest to the
-targets, or the current pose when that is closer; fingers whose choice penetrates the palm or each other are moved
-back towards their current pose until they do not. A few iterations refine the seed.
+targets, or the current pose when that is closer; a finger whose sample is in the palm takes its next-nearest one,
+fingers in each other are moved back towards their current poses. A few iterations refine the seed.
 
     seeds = SeedTable(model, q_rest, qpos_adr, lower, upper, frames, fingers, base_body, weights, couplings)
     qpos = seeds.seed(data.qpos, targets_world, T_world_base, keypoints_world, penetrating)
@@ -24,9 +24,18 @@ from t2r_toolkit.hands.mimic import Couplings
 
 SAMPLES = 4096
 """Samples in the table (8 values per joint of a 4-joint finger)."""
+LIMIT_SHARE = 0.1
+"""Share of a joint's samples put on each of its limits: out-of-reach targets have their best compromise on a face
+or corner of the joint box (LEAP's thumb), which interior samples miss."""
 BACK_OFF = (0.5, 0.25, 0.0)
-"""Shares of the way from its current pose to its sample that a penetrating finger is moved back to, in turn (each
-a penetration check, ~50 us on LEAP)."""
+"""Shares of the way from their current poses to their samples that two fingers in each other are moved back to,
+in turn."""
+CANDIDATES = 8
+"""Nearest samples a finger in an object or fixture tries, in turn."""
+PALM_PENETRATION_M = 5e-4
+"""[m] a sample whose finger is this deep in the palm is left out of the lookups."""
+ROUNDS = 8
+"""Penetration checks of a seed (each ~50 us on LEAP)."""
 
 
 class SeedTable:
@@ -37,20 +46,23 @@ class SeedTable:
     def __init__(self, model: mujoco.MjModel, q_rest: np.ndarray, qpos_adr: np.ndarray, lower: np.ndarray,
                  upper: np.ndarray, frames: list[tuple[str, int]],
                  fingers: list[tuple[np.ndarray, np.ndarray, tuple[int, ...]]], base_body: int, weights: np.ndarray,
-                 couplings: Couplings | None, *, samples: int = SAMPLES, seed: int = 0):
+                 couplings: Couplings | None, *, palm: tuple[int, ...] = (), samples: int = SAMPLES, seed: int = 0):
         self.fingers = fingers
         self._finger_of_geom = np.full(model.ngeom, -1)
         """geom -> index of its finger (-1: the palm, an object, or no finger with keypoints)."""
         for f, (_, _, geoms) in enumerate(fingers):
             self._finger_of_geom[list(geoms)] = f
         key = _fingerprint(model, q_rest, qpos_adr, lower, upper, frames, [adr for adr, _, _ in fingers], base_body,
-                           couplings, samples, seed)
+                           couplings, samples, seed, palm, model.geom_contype, model.geom_conaffinity, model.geom_margin)
         if key not in _TABLES:
             if len(_TABLES) >= CACHED:
                 _TABLES.pop(next(iter(_TABLES)))
-            _TABLES[key] = _table(model, q_rest, qpos_adr, lower, upper, frames, fingers, base_body, couplings, samples,
-                                  seed)
-        qpos, points = _TABLES[key]
+            qpos, points = _table(model, q_rest, qpos_adr, lower, upper, frames, fingers, base_body, couplings,
+                                  samples, seed)
+            _TABLES[key] = qpos, points, _in_palm(model, qpos, fingers, palm)
+        qpos, points, in_palm = _TABLES[key]
+        self._in_palm = in_palm
+        """(fingers, N) bool: the finger of sample n penetrates the palm (such samples are never seeds)."""
         w2 = np.asarray(weights, float) ** 2
         self._q = [qpos[:, adr] for adr, _, _ in fingers]
         # the weighted squared distance to goals g, sum_r w_r^2 |p_r - g_r|^2 = |p|_w^2 - 2 (w^2 p) . g + |g|_w^2,
@@ -66,9 +78,11 @@ class SeedTable:
         R, t = T_world_base[:3, :3], T_world_base[:3, 3]
         goal = (targets - t) @ R
         out = []
-        for (_, rows, _), q, pw, p2, w2 in zip(self.fingers, self._q, self._pw, self._p2, self._w2):
+        for (_, rows, _), q, pw, p2, w2, bad in zip(self.fingers, self._q, self._pw, self._p2, self._w2,
+                                                     self._in_palm):
             g = goal[rows].reshape(-1)
             cost = p2 - 2.0 * (pw @ g) + float(w2 @ (g * g))
+            cost[bad] = np.inf
             if k == 1:
                 best = np.array([np.argmin(cost)])
             else:
@@ -81,35 +95,46 @@ class SeedTable:
              penetrating: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
         """A copy of ``qpos`` with each finger's joints from the table sample nearest the ``targets`` (n, 3) [m],
         world) where that is nearer than the finger's ``current`` keypoint frames (n, 3) [m]. ``penetrating(qpos)``:
-        the geom pairs (m, 2) that penetrate at ``qpos``; the fingers of such a pair are moved back towards their
-        current pose (half-way, a quarter, then all the way) until none penetrates."""
+        the geom pairs (m, 2) that penetrate at ``qpos``. A finger in the palm (or an object, a fixture) takes its
+        next-nearest sample (up to ``CANDIDATES``), then its current pose; two fingers in each other are moved back
+        towards their current poses (``BACK_OFF``)."""
         R, t = T_world_base[:3, :3], T_world_base[:3, 3]
         goal, now = (targets - t) @ R, (current - t) @ R
         start = [qpos[adr] for adr, _, _ in self.fingers]
-        pick: list[np.ndarray] = []
-        for (_, rows, _), (q, dist), w2, q0 in zip(self.fingers, self.nearest(targets, T_world_base), self._w2, start):
+        options: list[list[np.ndarray]] = []  # per finger: the samples to try, nearest first, then where it is
+        for (_, rows, _), (q, dist), w2, q0 in zip(self.fingers, self.nearest(targets, T_world_base, CANDIDATES),
+                                                   self._w2, start):
             d = now[rows].reshape(-1) - goal[rows].reshape(-1)
-            pick.append(q[0] if dist[0] ** 2 * (w2.sum() / 3) < float(w2 @ (d * d)) else q0)
+            stay = float(w2 @ (d * d)) / (w2.sum() / 3)
+            options.append([*q[dist ** 2 < stay], q0])
+        choice = np.zeros(len(self.fingers), int)
         share = np.ones(len(self.fingers))
 
         def build() -> np.ndarray:
             out = qpos.copy()
-            for (adr, _, _), q0, q1, a in zip(self.fingers, start, pick, share):
-                out[adr] = q0 + a * (q1 - q0)
+            for (adr, _, _), q0, opts, c, a in zip(self.fingers, start, options, choice, share):
+                out[adr] = q0 + a * (opts[c] - q0)
             return out
 
         out = build()
         if penetrating is None:
             return out
-        for back in BACK_OFF:
+        backs = iter(BACK_OFF)
+        for _ in range(ROUNDS):
             pairs = penetrating(out)
             if not len(pairs):
                 break
-            fingers = np.unique(self._finger_of_geom[np.asarray(pairs, int)])
-            fingers = fingers[fingers >= 0]
-            if not len(fingers):  # the palm and an object: not the fingers' doing
+            owners = self._finger_of_geom[np.asarray(pairs, int)]
+            alone = {int(max(a, b)) for a, b in owners if min(a, b) < 0 <= max(a, b)}  # into the palm or the scene
+            for f in alone:
+                choice[f] = min(choice[f] + 1, len(options[f]) - 1)
+            crossed = {int(f) for a, b in owners if min(a, b) >= 0 for f in (a, b)} - alone
+            if crossed:
+                back = next(backs, 0.0)
+                for f in crossed:
+                    share[f] = min(share[f], back)
+            elif not alone:
                 break
-            share[fingers] = np.minimum(share[fingers], back)
             out = build()
         return out
 
@@ -155,6 +180,7 @@ def _table(model: mujoco.MjModel, q_rest: np.ndarray, qpos_adr: np.ndarray, lowe
     for adr, _, _ in fingers:
         cols = [column[int(a)] for a in adr]
         u = low_discrepancy(samples, len(adr), rng.random(len(adr)))
+        u = np.clip((u - LIMIT_SHARE) / (1.0 - 2.0 * LIMIT_SHARE), 0.0, 1.0)  # some samples on the joint limits
         qpos[:, adr] = lower[cols] + u * (upper[cols] - lower[cols])
     if couplings is not None:
         qpos[:, couplings.mimic_qpos] = couplings.offset + couplings.multiplier * qpos[:, couplings.leader_qpos]
@@ -164,6 +190,33 @@ def _table(model: mujoco.MjModel, q_rest: np.ndarray, qpos_adr: np.ndarray, lowe
                        for (kind, i), b in zip(frames, frame_body)]).transpose(1, 0, 2)  # (N, frames, 3)
     points = np.einsum("nrk,nkj->nrj", points - xpos[base_body][:, None], xmat[base_body])  # into the base frame
     return qpos, points
+
+
+def _in_palm(model: mujoco.MjModel, qpos: np.ndarray, fingers: list, palm: tuple[int, ...]) -> np.ndarray:
+    """(fingers, N) bool: finger f of sample n penetrates the palm deeper than ``PALM_PENETRATION_M`` (one
+    ``mj_collision`` a sample: a finger's contacts with the palm depend on its own joints only)."""
+    out = np.zeros((len(fingers), len(qpos)), bool)
+    is_palm = np.zeros(model.ngeom, bool)
+    is_palm[list(palm)] = True
+    finger_of = np.full(model.ngeom, -1)
+    for f, (_, _, geoms) in enumerate(fingers):
+        finger_of[list(geoms)] = f
+    if not is_palm.any() or not (model.geom_contype[is_palm].any() or model.geom_conaffinity[is_palm].any()):
+        return out  # no palm pairs are avoided
+    data = mujoco.MjData(model)
+    data.mocap_pos[:] = 1e3  # objects and fixtures out of the way
+    for k in range(len(qpos)):
+        data.qpos[:] = qpos[k]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        if not data.ncon:
+            continue
+        geom, dist = data.contact.geom, data.contact.dist
+        deep = dist < -PALM_PENETRATION_M
+        a, b = geom[deep, 0], geom[deep, 1]
+        f = np.where(is_palm[a], finger_of[b], np.where(is_palm[b], finger_of[a], -1))
+        out[f[f >= 0], k] = True
+    return out
 
 
 def forward_kinematics(model: mujoco.MjModel, qpos: np.ndarray, bodies: list[int]

@@ -8,6 +8,7 @@ state this mixin reads (configuration, tasks, collision limit, damping, posture 
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 
@@ -25,16 +26,20 @@ REDETECT_STEP = 0.08
 """[rad] after the joints moved this far within a frame the collision rows are found anew, not re-linearised."""
 LM_DAMPING_MAX = 10.0
 """Ceiling of the adaptive Levenberg-Marquardt damping (the task costs are in hand lengths and radians)."""
+FAST_ITERATIONS = 10
+"""Iterations of a fast cold start from its seed (and of each retry)."""
 RETRY_BAND_M = (2.5e-4, 2.5e-3)
 """[m] a cold-started finger this far from its targets (weighted RMS) is tried from other seeds: just short of them
 usually means another branch of the finger's IK (LEAP's thumb) reaches them (on random reachable LEAP poses such
 fingers end 0.25-2.7 mm short; on human inputs at LEAP's scale the fingers that do not reach end 3-4.4 mm off)."""
-RETRY_SEEDS = 3
-"""Seeds tried in all (each with ``first_iterations``): for each such finger, the nearest of its ``RETRY_POOL``
+RETRY_SEEDS = 6
+"""Seeds tried in all (each with ``FAST_ITERATIONS``): for each such finger, the nearest of its ``RETRY_POOL``
 nearest whose joints differ from its solution by more than ``RETRY_APART_RAD`` (the same branch would end where it
 did)."""
 RETRY_POOL = 64
 RETRY_APART_RAD = 0.5
+FIX_STEP_FRACTION = 0.2
+"""Step bound of the iterations that push a penetrating pair out, as a fraction of ``max_step``."""
 COLD_PENETRATION_M = 5e-4
 """A cold-start seed penetrating deeper than this [m] is not used (see `SeedTable.seed`)."""
 
@@ -259,12 +264,67 @@ class LevenbergMarquardt:
         return np.asarray(x) if exitflag >= 1 else np.zeros(n)
 
     def _cold_solve(self, targets: np.ndarray) -> int:
-        """A cold start: each finger from its nearest seed of the table (`SeedTable`) or where it is, whichever
-        puts its keypoints closer to ``targets``, avoiding seeds that penetrate deeper than ``COLD_PENETRATION_M``;
-        then up to ``first_iterations``. A finger that ends just short of its targets (``RETRY_BAND_M``: another
-        branch of its IK may reach them) is tried from its next-nearest seeds too."""
-        data, model, opt = self.configuration.data, self.model, self.options
-        T_base = body_matrix(data, self.hand.base_body_id)
+        """A cold start (``options.cold_start``): ``search`` solves from several seeds, ``fast`` from one."""
+        if self.options.cold_start == "fast":
+            return self._fast_cold_solve(targets)
+        return self._search_cold_solve(targets)
+
+    def _search_cold_solve(self, targets: np.ndarray) -> int:
+        """Solve from the table's seed (`_seeded`) and ``cold_seeds`` more (the current pose, mid-range, random), keep
+        each finger's joints from the seed that brought its keypoints closest; when that mix makes fingers collide,
+        keep the best collision-free seed."""
+        opt, data, hand = self.options, self.configuration.data, self.hand
+        start = data.qpos.copy()
+        rng = np.random.default_rng(0)
+        table = self._seeded(targets)
+        data.qpos[:] = start
+
+        def seeds():
+            yield table[hand.qpos_adr]
+            yield start[hand.qpos_adr].copy()
+            yield 0.5 * (hand.lower + hand.upper)
+            while True:  # random seeds, collision-free where the hand allows it
+                for _ in range(20):
+                    seed = rng.uniform(hand.lower, hand.upper)
+                    data.qpos[hand.qpos_adr] = seed
+                    self._couple(data.qpos)
+                    self.configuration.update()
+                    if self._penetration() == 0.0:
+                        break
+                yield seed
+
+        mixed = start.copy()
+        best_err = np.full(len(self.seeds.fingers), np.inf)
+        finger_weight = [math.sqrt(float(np.sum(self._weights[rows] ** 2))) for _, rows, _ in self.seeds.fingers]
+        solutions: list[tuple[float, float, np.ndarray]] = []  # (penetration, error, qpos)
+        total = 0
+        for seed in itertools.islice(seeds(), 1 + opt.cold_seeds):  # the table's, then cold_seeds
+            data.qpos[:] = start
+            data.qpos[hand.qpos_adr] = seed
+            self._couple(data.qpos)
+            self.configuration.update()
+            total += self._iterate(opt.first_iterations)
+            err = np.linalg.norm(self.keypoint_positions() - targets, axis=1)
+            solutions.append((self._penetration(), float(err.max()), data.qpos.copy()))
+            for f, (adr, rows, _) in enumerate(self.seeds.fingers):
+                e = float(np.sqrt(np.sum((self._weights[rows] * err[rows]) ** 2)))  # the finger's share of the objective
+                if e < best_err[f] - 1e-9:
+                    best_err[f] = e
+                    mixed[adr] = data.qpos[adr]
+            if np.all(best_err < opt.cold_tolerance_m * np.array(finger_weight)):
+                break
+        mixed[self.base_qpos_adr] = data.qpos[self.base_qpos_adr]
+        self._couple(mixed)  # a finger's mimic joints follow the leaders it kept
+        data.qpos[:] = mixed
+        self.configuration.update()
+        if self._penetration() > COLD_PENETRATION_M:
+            data.qpos[:] = min(solutions, key=lambda s: (s[0] > COLD_PENETRATION_M, s[1]))[2]
+            self.configuration.update()
+        return total + self._iterate(opt.first_iterations)
+
+    def _seeded(self, targets: np.ndarray) -> np.ndarray:
+        """qpos with each finger from its nearest seed of the table (`SeedTable.seed`), not penetrating."""
+        data, model = self.configuration.data, self.model
 
         def penetrating(qpos: np.ndarray) -> np.ndarray:
             data.qpos[:] = qpos
@@ -272,11 +332,19 @@ class LevenbergMarquardt:
             geoms, dist, _, _ = self.collision.contacts(data)
             return geoms[dist < -COLD_PENETRATION_M]
 
-        seeded = self.seeds.seed(data.qpos.copy(), targets, T_base, self.keypoint_positions(),
-                                 penetrating if self.collision is not None else None)
-        data.qpos[:] = seeded
+        return self.seeds.seed(data.qpos.copy(), targets, body_matrix(data, self.hand.base_body_id),
+                               self.keypoint_positions(), penetrating if self.collision is not None else None)
+
+    def _fast_cold_solve(self, targets: np.ndarray) -> int:
+        """A fast cold start: each finger from its nearest seed of the table (`SeedTable`) or where it is, whichever
+        puts its keypoints closer to ``targets``, avoiding seeds that penetrate deeper than ``COLD_PENETRATION_M``;
+        then up to ``FAST_ITERATIONS``. A finger that ends just short of its targets (``RETRY_BAND_M``: another
+        branch of its IK may reach them) is tried from seeds on other branches."""
+        data = self.configuration.data
+        T_base = body_matrix(data, self.hand.base_body_id)
+        data.qpos[:] = self._seeded(targets)
         self.configuration.update()
-        done = self._iterate(opt.first_iterations)
+        done = self._iterate(FAST_ITERATIONS)
         lo, hi = RETRY_BAND_M
         errors = self._finger_errors(targets)
         missed = [f for f, e in enumerate(errors) if lo < e < hi]
@@ -286,7 +354,7 @@ class LevenbergMarquardt:
         tries = RETRY_SEEDS
         for f in sorted(missed, key=lambda f: errors[f]):  # the nearest misses first: most likely another branch
             adr = self.seeds.fingers[f][0]
-            pool = nearest[f][0]
+            pool = np.concatenate([self._middle[adr][None], nearest[f][0]])  # mid-range, then the table's nearest
             other = np.abs(pool - data.qpos[adr]).max(axis=1) > RETRY_APART_RAD  # another branch, not this one
             for q in pool[other][:tries]:
                 tries -= 1
@@ -294,7 +362,7 @@ class LevenbergMarquardt:
                 data.qpos[adr] = q
                 self._couple(data.qpos)
                 self.configuration.update()
-                done += self._iterate(opt.first_iterations)
+                done += self._iterate(FAST_ITERATIONS)
                 e = self._finger_errors(targets)
                 if e[f] < errors[f] and (self.collision is None or self._penetration() <= COLD_PENETRATION_M):
                     errors = e
