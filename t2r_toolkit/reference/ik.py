@@ -270,8 +270,9 @@ class KinematicReference(LevenbergMarquardt):
             adr = [int(model.jnt_qposadr[j]) for j in range(model.njnt) if model.jnt_bodyid[j] in bodies
                    and int(model.jnt_qposadr[j]) in hand_adr]
             rows = [r for r, b in enumerate(frame_body) if b in bodies]
-            if adr and rows:
-                out.append((np.array(adr), np.array(rows), self.groups.fingers.get(name, ())))
+            geoms = tuple(g for group in self.groups.fingers.values() for g in group if model.geom_bodyid[g] in bodies)
+            if adr and rows:  # (a subtree split into collision groups where it branches: all of its groups' geoms)
+                out.append((np.array(adr), np.array(rows), geoms))
         return out
 
     def _object_bodies(self) -> set[int]:
