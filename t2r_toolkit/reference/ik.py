@@ -266,7 +266,7 @@ class KinematicReference(LevenbergMarquardt):
         model, out = self.model, []
         frame_body = [model.site_bodyid[i] if kind == "site" else i for kind, i in self.frames]
         hand_adr = set(self.hand.qpos_adr.tolist())
-        for name, bodies in self.groups.finger_bodies.items():
+        for bodies in self.groups.finger_bodies.values():
             adr = [int(model.jnt_qposadr[j]) for j in range(model.njnt) if model.jnt_bodyid[j] in bodies
                    and int(model.jnt_qposadr[j]) in hand_adr]
             rows = [r for r, b in enumerate(frame_body) if b in bodies]
