@@ -232,12 +232,15 @@ def _train(spec: HandSpec, data: StudentData, encoder: PointNetEncoder, config: 
     t0 = time.perf_counter() - wall0
     H, tcfg = config.model.history, config.train
     val_rows = np.random.default_rng(0).permutation(sum(e.frames for e in val_eps))[:VALIDATION_WINDOWS]
+    windows: Windows | None = None
     for epoch in range(start, tcfg.max_epochs):
         if bad >= tcfg.patience:
             break
         net.train()
-        features = _keys(encoder, train_eps, grad=config.model.finetune_geometry)
-        windows = Windows(train_eps, features, H)
+        if windows is None or config.model.finetune_geometry:  # the rows never change; only g follows a trained encoder
+            keys = _keys(encoder, train_eps, grad=config.model.finetune_geometry)
+            windows = windows or Windows(train_eps, keys, H)
+            windows.g = torch.stack([keys[e.name] for e in train_eps])
         total = 0.0
         for _ in range(tcfg.steps_per_epoch):
             rows = rng.integers(0, len(windows), tcfg.batch_size)
