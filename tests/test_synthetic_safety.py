@@ -12,9 +12,12 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+import pytest
 
 from t2r_toolkit.collect.options import DEFAULT_RATE_HZ
 from t2r_toolkit.demo.prepare import prepare
+from t2r_toolkit.hands.model import LIMIT_SOLIMP, LIMIT_SOLREF, build_hand
+from t2r_toolkit.hands.spec import load_hand_spec
 from t2r_toolkit.plugins import get_plugins
 from t2r_toolkit.retarget import DEFAULT as DEFAULT_RETARGETER
 from t2r_toolkit.retarget.offline import run_retargeter
@@ -22,6 +25,8 @@ from t2r_toolkit.retarget.registry import build_retargeter
 from t2r_toolkit.sim.objects import scene_builder, task_object_geometry
 from t2r_toolkit.sim.reconstruct import Reconstructor
 from t2r_toolkit.synth.runner import synthesize
+
+from conftest import LEAP_TOML
 
 
 def test_the_quickstart_pick_on_leap_ends_without_a_safety_stop(tmp_path):
@@ -60,3 +65,56 @@ def test_the_fixtures_come_with_the_objects_geometry():
     mujoco.mj_kinematics(model, data)
     (top,) = [data.geom_xpos[g][2] + model.geom_size[g][2] for g in range(model.ngeom)]
     assert abs(top - task.config.table.top_z) < 1e-9
+
+
+@pytest.mark.parametrize("task, seed", [("wipe", 0), ("rotate", 1), ("drawer", 1)])
+def test_allegro_synthetic_episodes_end_without_a_joint_limit_stop(tmp_path, task, seed):
+    """These three ended in safety stops on Allegro: a finger pressing the held object was pushed 0.05-0.10 rad past
+    its range by the contact (MuJoCo's default soft limit on a 20-40 g link). With the hand joints' hard limits
+    (`LIMIT_SOLREF`) they run to the end inside the task's 0.05 rad tolerance."""
+    demo = prepare(synthesize(task, seed=seed, path=tmp_path / f"{task}.mcap").path, DEFAULT_RATE_HZ, touch=False)
+    build = scene_builder(demo.meta)
+    spec = get_plugins().hands.get("allegro")
+    ref = run_retargeter(build_retargeter(DEFAULT_RETARGETER, spec,
+                                          geometry=task_object_geometry(build, demo.meta.object)), demo)
+    rec = Reconstructor(spec, build, mode="tracked")
+    model, data = rec.model, rec.data
+    joints = [model.joint(f"robot/{name}") for name in spec.joints]
+    lo, hi = np.array([model.jnt_range[j.id] for j in joints]).T
+    adr = np.array([j.qposadr[0] for j in joints])
+    t = demo.t - demo.t[0]
+    rec.reset(ref.q[0], ref.q_base[0], demo.object_pose[0])
+    excess = 0.0
+    for i in range(len(t)):
+        rec.step(ref.q[i], ref.q_base[i], float(t[i] - t[i - 1]) if i else model.opt.timestep, demo.object_pose[i])
+        q = data.qpos[adr]
+        excess = max(excess, float(np.max(np.maximum(lo - q, q - hi))))
+    assert rec.tracker.failed() is None, rec.tracker.failed()
+    assert excess < 0.05, f"a joint went {excess:.3f} rad past its range"
+
+
+def test_hand_joint_limits_are_hard_stops_unless_the_model_sets_its_own(tmp_path):
+    leap = get_plugins().hands.get("leap")
+    model = build_hand(leap).model
+    for name in leap.joints:
+        j = model.joint(name)
+        assert tuple(model.jnt_solref[j.id]) == LIMIT_SOLREF and tuple(model.jnt_solimp[j.id]) == LIMIT_SOLIMP
+    # a finger at its upper limit, its servo at the limit too, pushed on by 0.3 N m (what the held object put on
+    # the Allegro finger that stopped): it stays within 5 mrad (MuJoCo's default limit gave 0.10 rad)
+    data = mujoco.MjData(model)
+    j = model.joint(leap.joints[2])
+    (act,) = [a for a in range(model.nu) if model.actuator_trnid[a, 0] == j.id]
+    hi = model.jnt_range[j.id][1]
+    data.qpos[j.qposadr[0]], data.ctrl[act] = hi, hi
+    data.qfrc_applied[j.dofadr[0]] = 0.3
+    for _ in range(250):
+        mujoco.mj_step(model, data)
+    assert data.qpos[j.qposadr[0]] - hi < 0.005
+    # a model's own limit softness is kept
+    (tmp_path / "leap_right.toml").write_text(LEAP_TOML.read_text())
+    xml = (LEAP_TOML.parent / "leap_right.xml").read_text()
+    own = xml.replace('<joint type="hinge" ', '<joint type="hinge" solreflimit="0.03 1" ', 1)
+    assert own != xml
+    (tmp_path / "leap_right.xml").write_text(own)
+    model = build_hand(load_hand_spec(tmp_path / "leap_right.toml")).model
+    assert all(tuple(model.jnt_solref[model.joint(n).id]) == (0.03, 1.0) for n in leap.joints)

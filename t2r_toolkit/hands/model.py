@@ -150,6 +150,7 @@ def hand_mjspec(spec: HandSpec, *, base: BaseMode = "fixed", report: BuildReport
         _exclude_welded_parents(mj)
     _add_actuators(spec, mj)
     _stiffen_couplings(spec, mj)
+    _hard_joint_limits(spec, mj)
     _add_region_sensors(spec, mj)
     _exclude_rest_overlaps(mj)
     return mj
@@ -264,6 +265,24 @@ def _stiffen_couplings(spec: HandSpec, mj: mujoco.MjSpec) -> None:
         joint = mj.joint(eq.name1)
         if joint is not None and spec.actuators.armature is not None and not spec.actuators.from_model:
             joint.armature = spec.actuators.armature
+
+
+LIMIT_SOLREF = (0.005, 1.0)
+LIMIT_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
+"""Time constant [s], damping ratio and impedance of the hand joints' range limits: a real hand's range is a hard
+stop, and MuJoCo's default limit (0.02 s, impedance 0.9-0.95) lets a contact push a light finger link past it (an
+Allegro finger pressed by the held object went 0.05-0.10 rad past its range, a safety stop; with these 0.03-0.04).
+The time constant is at MuJoCo's stable minimum for the 2 ms step (2 steps); a longer step clamps it there."""
+_DEFAULT_LIMIT = (mujoco.MjSpec().worldbody.add_body().add_joint().solref_limit.tolist(),
+                  mujoco.MjSpec().worldbody.add_body().add_joint().solimp_limit.tolist())
+
+
+def _hard_joint_limits(spec: HandSpec, mj: mujoco.MjSpec) -> None:
+    """The hand's limited joints stop hard at their range (`LIMIT_SOLREF`), unless the model sets its own."""
+    for name in spec.joints:
+        joint = mj.joint(name)
+        if (joint.solref_limit.tolist(), joint.solimp_limit.tolist()) == _DEFAULT_LIMIT:
+            joint.solref_limit, joint.solimp_limit = list(LIMIT_SOLREF), list(LIMIT_SOLIMP)
 
 
 def _add_region_sensors(spec: HandSpec, mj: mujoco.MjSpec) -> None:
