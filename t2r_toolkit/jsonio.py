@@ -38,7 +38,10 @@ def dumps(value: Any, *, indent: int | None = None) -> str:
 
 
 def write_json(path: str | Path, value: Any, *, indent: int | None = 2) -> Path:
-    """Write ``value`` as JSON (with a final newline) to ``path``; returns the path."""
+    """Write ``value`` as JSON (with a final newline) to ``path`` atomically (a reader sees the old file or the
+    new one, never half of one: written beside it, then renamed); returns the path."""
     path = Path(path)
-    path.write_text(dumps(value, indent=indent) + "\n")
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(dumps(value, indent=indent) + "\n")
+    tmp.replace(path)
     return path

@@ -36,7 +36,7 @@ from t2r_toolkit.distill.geometry import SHIPPED_ENCODER, PointNetEncoder, load_
 from t2r_toolkit.distill.model import StudentNet
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.hands.spec import HandSpec
-from t2r_toolkit.jsonio import dumps
+from t2r_toolkit.jsonio import write_json
 
 log = logging.getLogger(__name__)
 FORMAT = "t2r.student/v1"
@@ -195,14 +195,8 @@ def distill(spec: HandSpec, teachers: str | Path, *, out: str | Path, config: St
                                   f"{config.model.geometry_dim} (pretrain = \"primitives\" trains a new one)")
         torch.save({"state": encoder.state_dict(), "report": report}, encoder_path)
         manifest["geometry_encoder"] = {"source": config.pretrain, **report}
-        _write(manifest_path, manifest)
+        write_json(manifest_path, manifest)
         return _train(spec, data, encoder, config, folder, manifest, epoch_progress)
-
-
-def _write(path: Path, doc: dict) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(dumps(doc, indent=2) + "\n")
-    tmp.replace(path)
 
 
 def _train(spec: HandSpec, data: StudentData, encoder: PointNetEncoder, config: StudentConfig, folder: Path,
@@ -233,6 +227,8 @@ def _train(spec: HandSpec, data: StudentData, encoder: PointNetEncoder, config: 
     H, tcfg = config.model.history, config.train
     val_rows = np.random.default_rng(0).permutation(sum(e.frames for e in val_eps))[:VALIDATION_WINDOWS]
     windows: Windows | None = None
+    val_windows = Windows(val_eps, _keys(encoder, val_eps), H)
+    val_rows = val_rows[val_rows < len(val_windows)]
     for epoch in range(start, tcfg.max_epochs):
         if bad >= tcfg.patience:
             break
@@ -253,7 +249,10 @@ def _train(spec: HandSpec, data: StudentData, encoder: PointNetEncoder, config: 
             if config.model.finetune_geometry:  # the features follow the encoder
                 keys = _keys(encoder, train_eps, grad=True)
                 windows.g = torch.stack([keys[e.name] for e in train_eps])
-        val = _validate(net, encoder, val_eps, val_rows, config, K, gen)
+        if config.model.finetune_geometry:  # the held-out features follow the encoder too
+            keys = _keys(encoder, val_eps)
+            val_windows.g = torch.stack([keys[e.name] for e in val_eps])
+        val = _validate(net, val_windows, val_rows, config, K, gen)
         improved = val["loss"] < best_val
         if improved:
             best_val, best_epoch, bad = val["loss"], epoch, 0
@@ -269,13 +268,13 @@ def _train(spec: HandSpec, data: StudentData, encoder: PointNetEncoder, config: 
                     "best_val": best_val, "best_epoch": best_epoch, "bad": bad, "wall_s": wall}, state_path)
         manifest["progress"] = {"epoch": epoch + 1, "best_epoch": best_epoch, "best_val": best_val, "done": False,
                                 "wall_s": wall}
-        _write(folder / "manifest.json", manifest)
+        write_json(folder / "manifest.json", manifest)
         if epoch_progress is not None:
             epoch_progress(EpochReport(epoch + 1, tcfg.max_epochs, total / tcfg.steps_per_epoch, val["loss"],
                                        best_epoch + 1, wall))
     manifest["progress"]["done"] = True
     manifest["progress"]["stopped_by"] = "early stopping" if bad >= tcfg.patience else "max_epochs"
-    _write(folder / "manifest.json", manifest)
+    write_json(folder / "manifest.json", manifest)
     return best_path
 
 
@@ -293,10 +292,9 @@ def _keys(encoder: PointNetEncoder, episodes: list[Episode], *, grad: bool = Fal
 
 
 @torch.no_grad()
-def _validate(net, encoder, episodes, rows, config, K, gen) -> dict:
+def _validate(net, windows: Windows, rows: np.ndarray, config, K, gen) -> dict:
+    """The mean losses of the held-out windows ending at ``rows``."""
     net.eval()
-    windows = Windows(episodes, _keys(encoder, episodes), config.model.history)
-    rows = rows[rows < len(windows)]
     totals = np.zeros(3)
     for chunk in np.array_split(rows, max(1, len(rows) // 512)):
         losses = _losses(net, windows.batch(chunk), config, regions=K, train=False, gen=gen)

@@ -39,7 +39,7 @@ from pydantic import Field, field_validator
 
 from t2r_toolkit.config import StrictModel, read_toml, validate
 from t2r_toolkit.errors import ConfigError, T2RError, UnknownNameError
-from t2r_toolkit.jsonio import dumps
+from t2r_toolkit.jsonio import write_json
 from t2r_toolkit.teacher.config import PRESETS, Reference, TeacherConfig, preset
 from t2r_toolkit.teacher.data import demo_files, file_sha256
 from t2r_toolkit.teacher.run import RunFolder
@@ -255,10 +255,7 @@ def write_teachers(fleet: Fleet, entries: list[dict]) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     now = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     doc = {"format": FORMAT, "fleet": _rel(fleet.file, path.resolve().parent), "updated": now, "teachers": entries}
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(dumps(doc, indent=2) + "\n")
-    tmp.replace(path)
-    return path
+    return write_json(path, doc)
 
 
 def train_run(fleet: Fleet, run: FleetRun, *, progress: FleetProgress | None = None) -> dict:

@@ -22,7 +22,7 @@ import subprocess
 from pathlib import Path
 
 from t2r_toolkit.errors import T2RError
-from t2r_toolkit.jsonio import dumps
+from t2r_toolkit.jsonio import write_json
 from t2r_toolkit.teacher.config import TeacherConfig
 from t2r_toolkit.teacher.data import TeacherData
 
@@ -132,10 +132,7 @@ class RunFolder:
         return json.loads(self.manifest_path.read_text())
 
     def write_manifest(self, manifest: dict) -> None:
-        manifest = {**manifest, "updated": _now()}
-        tmp = self.manifest_path.with_suffix(".tmp")
-        tmp.write_text(dumps(manifest, indent=2) + "\n")
-        tmp.replace(self.manifest_path)
+        write_json(self.manifest_path, {**manifest, "updated": _now()})
 
     def config(self) -> TeacherConfig:
         return TeacherConfig.model_validate(self.manifest()["settings"])
