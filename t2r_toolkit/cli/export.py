@@ -29,6 +29,10 @@ def lerobot(
     processor: Annotated[str, typer.Option("--processor", help="Frame processor for recordings with their own "
                                            "camera: classical, a plugin's, or none (the rendered robot frames).")
                          ] = "classical",
+    ray: Annotated[str | None, typer.Option("--ray", help="Make every DEMO's episode as a Ray task on the cluster "
+                                                          "at this address (auto: the running one; local: start "
+                                                          "one here); the dataset is written here, in DEMO order. "
+                                                          "Needs the ray extra.")] = None,
 ) -> None:
     """Retarget, simulate and render demonstrations as a LeRobot v3.0 dataset: the robot's joints and base pose,
     its tactile forces and contacts, the object pose, the retargeter's targets as actions, rendered robot frames,
@@ -43,6 +47,11 @@ def lerobot(
 
     if mode not in ("tracked", "free"):
         raise T2RError(f"--mode {mode!r}: expected tracked or free")
+    if ray is not None:
+        import importlib.util
+
+        if importlib.util.find_spec("ray") is None:
+            raise T2RError("--ray needs Ray: pip install 't2r-toolkit[ray]' (or pip install 'ray>=2.40')")
     spec = get_plugins().hands.get(hand)
     options = ExportOptions(retargeter=retargeter, fps=fps, video=video, width=width, mode=mode, append=append,
                             processor=processor)
@@ -61,7 +70,8 @@ def lerobot(
             bar.update(tasks[number], completed=done)
 
         try:
-            summary = export_lerobot(demos, spec, out, options, progress=report)
+            summary = export_lerobot(demos, spec, out, options, progress=report, ray=ray,
+                                     say=lambda text: console.print(text, markup=False, highlight=False))
         except TryOSMesa:
             _again_with_osmesa("lerobot")
     typer.echo(f"{summary.root}: {_count(summary.episodes, 'episode')}, {_count(summary.frames, 'frame')} added "

@@ -7,13 +7,18 @@ The files, the retargeter and the video encoder are checked before anything is r
 read, checked against the dataset's features, retargeted, simulated and rendered (`episode.robot_episode`), its
 frames encoded as it goes (`video.VideoWriter`), and written (`dataset.DatasetWriter`). A demonstration that fails
 loses only itself: the episodes before it are kept (the dataset is closed) and the error names it.
+
+With ``ray="auto"`` (``--ray``) every demonstration's episode is made by a Ray task (`parallel.episodes_on_ray`:
+the same `produce.make_episode` in a worker); this process alone writes the dataset, in the order given, so the
+dataset is the one the in-process path writes.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -21,15 +26,13 @@ from typing import Literal
 from pydantic import Field
 
 from t2r_toolkit.config import StrictModel
-from t2r_toolkit.demo.prepare import PreparedDemo, prepare
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.export.dataset import DatasetWriter, read_info
-from t2r_toolkit.export.episode import ExportError, episode_cameras, robot_episode
-from t2r_toolkit.export.features import IMAGE_PREFIX, robot_features
-from t2r_toolkit.export.stats import ImageStats
+from t2r_toolkit.export.episode import ExportError
+from t2r_toolkit.export.features import video_keys
+from t2r_toolkit.export.produce import PlannedDemo, make_episode, plan_demo
 from t2r_toolkit.hands.spec import HandSpec
 from t2r_toolkit.retarget.registry import retargeter_needs
-from t2r_toolkit.sim.objects import scene_builder
 from t2r_toolkit.sim.reconstruct import CONTACT_THRESHOLD_N
 
 log = logging.getLogger(__name__)
@@ -84,16 +87,6 @@ class ExportSummary:
         return self.demo_seconds / self.seconds if self.seconds > 0 else float("inf")
 
 
-@dataclass(frozen=True)
-class _Planned:
-    path: Path
-    prepared: PreparedDemo
-    cameras: tuple
-    features: dict
-    recorded: object | None = None
-    """The recorded camera (`t2r_toolkit.demo.images.CameraImages`) its frames are processed from, or None."""
-
-
 def _check_inputs(paths: Sequence[Path], options: ExportOptions) -> None:
     """What can be checked before any demonstration is read: the files, the retargeter, PyAV and its encoder, and
     headless OpenGL."""
@@ -113,23 +106,42 @@ def _check_inputs(paths: Sequence[Path], options: ExportOptions) -> None:
             get_plugins()["frame_processors"].get(options.processor)  # an unknown name lists the registered ones
 
 
-def _plan(path: Path, spec: HandSpec, options: ExportOptions) -> _Planned:
-    """A demonstration on the control clock, its cameras and the features its episode will have."""
-    from t2r_toolkit.demo.images import camera_images
+def _episodes_here(paths: Sequence[Path], spec: HandSpec, options: ExportOptions, first: PlannedDemo,
+                   progress: Callable[[int, str, int, int], None] | None) -> Iterator[tuple[dict, Callable]]:
+    """Per demonstration, in order: its episode's features and ``make(videos) -> (episode, info)``, which makes
+    the episode here, encoding into the dataset's video files ``videos``."""
+    for number, path in enumerate(paths, 1):
+        report = None if progress is None else (lambda k, n, i=number, name=path.name: progress(i, name, k, n))
+        item = first if number == 1 else plan_demo(path, spec, options)
+        yield item.features, lambda videos, item=item, report=report: make_episode(item, spec, options, videos,
+                                                                                  report)
 
-    prepared = prepare(path, float(options.fps), touch=False, purpose="to export")
-    recorded = camera_images(prepared.raw) if options.video else {}
-    cameras = (episode_cameras(prepared.meta, scene_builder(prepared.meta), options.width, recorded)
-               if options.video else ())
-    source = recorded.get(cameras[0].name) if cameras and options.processor != "none" else None
-    return _Planned(path, prepared, cameras, robot_features(spec, cameras, human_touch=prepared.human_touch is not None),
-                    source)
+
+def _episodes_on_ray(paths: Sequence[Path], spec: HandSpec, options: ExportOptions, address: str,
+                     say: Callable[[str], None]) -> Iterator[tuple[dict, Callable]]:
+    """As `_episodes_here`, each episode made by a Ray task; ``make`` writes its encoded videos into the files."""
+    from t2r_toolkit.export.parallel import episodes_on_ray
+
+    def made(produced):
+        def make(videos: dict[str, Path]):
+            for key, path in videos.items():
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_bytes(produced.videos[key])
+            return produced.episode, produced.info
+        return make
+
+    for produced in episodes_on_ray(paths, spec, options, address=address, say=say):
+        yield produced.features, made(produced)
 
 
 def export_lerobot(demos: Sequence[str | Path], spec: HandSpec, out: str | Path, options: ExportOptions | None = None,
-                   *, progress: Callable[[int, str, int, int], None] | None = None) -> ExportSummary:
+                   *, progress: Callable[[int, str, int, int], None] | None = None, ray: str | None = None,
+                   say: Callable[[str], None] = log.info) -> ExportSummary:
     """Export ``demos`` onto ``spec`` into the dataset at ``out`` (see the module docstring).
-    ``progress(demo_number, demo_name, done, total)`` reports the frames of the demonstration being exported."""
+    ``progress(demo_number, demo_name, done, total)`` reports the frames of the demonstration being exported.
+    ``ray``: make every demonstration's episode as a Ray task on the cluster at this address (``auto``,
+    ``local``, ``HOST:PORT``; `t2r_toolkit.export.parallel`), ``say`` getting a line as each finishes; the
+    dataset is the same, written here in the order of ``demos``."""
     options = options or ExportOptions()
     paths = [Path(p) for p in demos]
     if not paths:
@@ -137,20 +149,22 @@ def export_lerobot(demos: Sequence[str | Path], spec: HandSpec, out: str | Path,
     start = time.perf_counter()
     _check_inputs(paths, options)
     DatasetWriter.check_target(out, append=options.append)
-    first = _plan(paths[0], spec, options)
+    first = plan_demo(paths[0], spec, options)
     existing = read_info(out)
     if existing is not None:
         DatasetWriter.check_features(first.features, existing["features"], str(paths[0]), Path(out))
     writer = DatasetWriter(out, first.features, fps=options.fps, robot_type=spec.name, append=options.append)
     before_episodes, before_frames = writer.episodes, writer.frames
     seconds = 0.0
-    with writer:
-        for number, path in enumerate(paths, 1):
-            report = None if progress is None else (lambda k, n, i=number, name=path.name: progress(i, name, k, n))
+    episodes = (_episodes_here(paths, spec, options, first, progress) if ray is None
+                else _episodes_on_ray(paths, spec, options, ray, say))
+    with writer, closing(episodes):
+        for path in paths:
             try:
-                item = first if number == 1 else _plan(path, spec, options)
-                writer.check_features(item.features, writer.features, str(path), writer.root)
-                episode, videos, info = _export_one(item, spec, options, writer, report)
+                features, make = next(episodes)
+                writer.check_features(features, writer.features, str(path), writer.root)
+                videos = {key: writer.video_file(key) for key in video_keys(features)}
+                episode, info = make({key: video.path for key, video in videos.items()})
             except T2RError as exc:
                 done = writer.episodes - before_episodes
                 if not done:
@@ -165,50 +179,3 @@ def export_lerobot(demos: Sequence[str | Path], spec: HandSpec, out: str | Path,
     return ExportSummary(root=Path(out), episodes=writer.episodes - before_episodes,
                          frames=writer.frames - before_frames, total_episodes=writer.episodes,
                          total_frames=writer.frames, seconds=time.perf_counter() - start, demo_seconds=seconds)
-
-
-def _export_one(item: _Planned, spec: HandSpec, options: ExportOptions, writer: DatasetWriter, progress):
-    """One demonstration's episode, its frames encoded into the writer's next video files."""
-    encoders, stats, files = {}, {}, {}
-    try:
-        if item.cameras:
-            from t2r_toolkit.export.video import VideoWriter
-
-            for cam in item.cameras:
-                key = IMAGE_PREFIX + cam.name
-                files[key] = writer.video_file(key)
-                encoders[cam.name] = VideoWriter(files[key].path, fps=options.fps, width=cam.width,
-                                                 height=cam.height, codec=options.codec, crf=options.crf,
-                                                 gop=options.gop)
-                stats[cam.name] = ImageStats()
-
-        def write(name: str, frames: list) -> None:
-            for rgb in frames:
-                encoders[name].write(rgb)
-                stats[name].add(rgb)
-
-        processing = None
-        if item.recorded is not None:
-            from t2r_toolkit.export.processing import EpisodeProcessing
-
-            processing = EpisodeProcessing(options.processor, options.processor_options, item.prepared,
-                                           item.recorded, item.cameras[0])
-
-        def on_images(k: int, images: dict, masks: dict | None) -> None:
-            for name, rgb in images.items():
-                write(name, [rgb] if processing is None else processing.process(k, rgb, masks[name]))
-
-        episode = robot_episode(item.prepared, spec, retargeter=options.retargeter, mode=options.mode,
-                                threshold=options.threshold, cameras=item.cameras, on_images=on_images,
-                                robot_masks=processing is not None, progress=progress)
-        if processing is not None:
-            write(item.cameras[0].name, processing.finish(episode.frames))
-        for video in encoders.values():
-            video.close()
-    except BaseException:
-        for video in encoders.values():
-            video.abort()
-        raise
-    info = {"stats": {IMAGE_PREFIX + n: s.stats() for n, s in stats.items()},
-            "video": {IMAGE_PREFIX + n: v.info for n, v in encoders.items()}}
-    return episode, files, info
