@@ -40,7 +40,7 @@ def run_env(env: TeacherEnv, actions: list[torch.Tensor], record: bool = False):
     ids = np.arange(env.num_envs)
     env.curriculum.load_state_dict(env._bench_curriculum)  # the same T_f every run (the env may advance it)
     env._reset(ids, np.zeros(env.num_envs, np.int64))
-    start = env.batch.state.copy()
+    start = env.physics.batch.state.copy()
     log = []
     t0 = time.perf_counter()
     for a in actions:

@@ -111,6 +111,20 @@ class CurriculumConfig(StrictModel):
     trajectory: uniform starts would rarely run through a short prefix, so T_f would hardly ever be judged."""
 
 
+class WarpConfig(StrictModel):
+    """MuJoCo Warp's settings (``EnvConfig.backend = "warp"``)."""
+
+    device: str = "cuda"
+    """Warp device: ``cuda`` (the first GPU; an error where there is none), ``cuda:1``, or ``cpu`` (Warp's CPU
+    device: minutes of kernel compilation, about 100 physics steps/s; for tests)."""
+    nconmax: Annotated[int, Field(ge=1)] = 64
+    """Contacts per world (MuJoCo Warp's buffers are fixed; an overflow stops the run, naming this setting)."""
+    njmax: Annotated[int, Field(ge=1)] = 256
+    """Constraint rows per world."""
+    graph: bool = True
+    """On CUDA, replay a control step's physics steps as one captured CUDA graph."""
+
+
 class EnvConfig(StrictModel):
     num_envs: Annotated[int, Field(ge=1)] = 200
     rate_hz: Positive = 30.0
@@ -119,6 +133,10 @@ class EnvConfig(StrictModel):
     """Episodes start at a random frame of their demonstration (MTBench-style); False: at frame 0."""
     threads: Annotated[int, Field(ge=0)] = 0
     """`mujoco.batch.Batch` threads; 0 = all CPUs."""
+    backend: Literal["mujoco", "warp"] = "mujoco"
+    """The physics: C MuJoCo (`mujoco.batch.Batch` on CPU threads) or MuJoCo Warp (GPU worlds; the ``warp``
+    extra), behind the same env (`t2r_toolkit.teacher.physics`)."""
+    warp: WarpConfig = WarpConfig()
     observations: ObservationConfig = ObservationConfig()
     actions: ActionConfig = ActionConfig()
 

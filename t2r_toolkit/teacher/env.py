@@ -1,4 +1,5 @@
-"""The teacher's batched MuJoCo environment: rsl-rl 5.5's `VecEnv` on `mujoco.batch.Batch`.
+"""The teacher's batched MuJoCo environment: rsl-rl 5.5's `VecEnv` on `mujoco.batch.Batch` (C MuJoCo, CPU threads) or
+MuJoCo Warp's worlds (``EnvConfig.backend = "warp"``, GPUs), behind `t2r_toolkit.teacher.physics`.
 
     env = TeacherEnv(spec, data, preset("cpu"))        # N envs, each assigned one demonstration (env i -> i % D)
     obs = env.get_observations()                       # TensorDict of the named groups (see `config.POLICY_GROUPS`)
@@ -26,8 +27,6 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
-import mujoco
-import mujoco.batch
 import numpy as np
 import torch
 from rsl_rl.env import VecEnv
@@ -41,12 +40,10 @@ from t2r_toolkit.sim.handsim import HandObjectScene
 from t2r_toolkit.teacher.config import TeacherConfig
 from t2r_toolkit.teacher.curriculum import GuidedToFree
 from t2r_toolkit.teacher.data import TeacherData, TeacherDataError
+from t2r_toolkit.teacher.physics import make_physics
 from t2r_toolkit.teacher.rewards import TERMS, residual_limits, reward_terms
 
 log = logging.getLogger(__name__)
-
-_UNSTABLE = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                              mujoco.mjtWarning.mjWARN_BADQACC)]
 
 
 class TeacherNaNError(T2RError):
@@ -143,15 +140,12 @@ class TeacherEnv(VecEnv):
         self.curriculum = curriculum if curriculum is not None else GuidedToFree(self.lengths, config.curriculum)
         self.max_episode_length = int(T - 1)
 
-        # the batch: one simulation per env, each on its demonstration's scene
+        # the physics: one simulation per env, each on its demonstration's scene (`physics`: C MuJoCo or Warp)
         self.demo = np.arange(N) % D
-        self.batch = mujoco.batch.Batch(model, N, nthread=ecfg.threads)
-        if D > 1:
-            self.batch.set_models([self.models[d] for d in self.demo])
-        self._qpos = self.batch.bind("qpos")
-        self._qvel = self.batch.bind("qvel")
-        self._ctrl = self.batch.bind("ctrl")
-        self._sensordata = self.batch.bind("sensordata")
+        self.physics = make_physics(ecfg.backend, [self.models[d] for d in self.demo], scene.object_qadr,
+                                    scene.object_vadr, threads=ecfg.threads, warp=ecfg.warp)
+        self._qpos, self._qvel = self.physics.qpos, self.physics.qvel
+        self._ctrl, self._sensordata = self.physics.ctrl, self.physics.sensordata
         self._threshold = config.reward.contact_threshold
         W = config.env.observations.window
         self._offsets = np.arange(1, W + 1)
@@ -233,24 +227,13 @@ class TeacherEnv(VecEnv):
     # -- physics ---------------------------------------------------------------------------------------------
     def _simulate(self, guided: np.ndarray, hold: np.ndarray) -> None:
         """One control step: free envs by physics; guided envs with the object held on ``hold`` (N, nq_obj)."""
-        b, k = self.batch, self.substeps
-        if not guided.any():
-            b.step(nstep=k)
-            return
-        if not guided.all():
-            b.step(ids=~guided, nstep=k)
-        g = np.flatnonzero(guided)
-        rows, held = g[:, None], hold[g]
-        for _ in range(k):
-            self.scene.hold(self._qpos, self._qvel, held, rows)
-            b.step(ids=guided, nstep=1)
-        self.scene.hold(self._qpos, self._qvel, held, rows)
+        self.physics.simulate(guided, hold, self.substeps)
 
     def _reset(self, ids: np.ndarray, frames: np.ndarray) -> None:
         """Place envs ``ids`` on their reference at ``frames``, then one physics step towards it (`Reconstructor`)."""
-        b = self.batch
+        b = self.physics
         d = self.demo[ids]
-        b.reset(ids, stage=int(mujoco.mjtStage.mjSTAGE_NONE))
+        b.reset(ids)
         self._warn_seen[ids] = self._warning_counts()[ids]
         rows = ids[:, None]
         self.scene.place_hand(self._qpos, self._ctrl, self._ref_q[d, frames], rows)
@@ -262,7 +245,7 @@ class TeacherEnv(VecEnv):
         mask[ids] = True
         if guided.any():
             self._qpos[ids[guided][:, None], self.scene.object_qadr] = held[guided]
-        b.step(ids=mask, nstep=1)
+        b.step(mask, 1)
         if guided.any():
             self.scene.hold(self._qpos, self._qvel, held[guided], ids[guided][:, None])
         self._check_stable()
@@ -373,7 +356,7 @@ class TeacherEnv(VecEnv):
             raise TeacherNaNError(f"{what} is not finite in {self._where(i)}{more}")
 
     def _warning_counts(self) -> np.ndarray:
-        return self.batch.warning[:, _UNSTABLE, 1].sum(axis=1).astype(np.int64)
+        return self.physics.unstable()
 
     def _check_stable(self) -> None:
         """MuJoCo resets a simulation whose state blew up (and counts a warning): that is garbage, stop."""

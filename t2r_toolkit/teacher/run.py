@@ -27,8 +27,10 @@ from t2r_toolkit.teacher.config import TeacherConfig
 from t2r_toolkit.teacher.data import TeacherData
 
 FORMAT = "t2r.teacher/v1"
-RESUMABLE = ("iterations", "curriculum.extra_iterations", "env.threads")
-"""Settings a resumed run may change: how long it trains, and on how many physics threads (not what it learns)."""
+RESUMABLE = ("iterations", "curriculum.extra_iterations", "env.threads", "env.backend", "env.warp.device",
+             "env.warp.nconmax", "env.warp.njmax", "env.warp.graph")
+"""Settings a resumed run may change: how long it trains, and on which physics (threads, engine, device; not what it
+learns)."""
 
 
 class RunError(T2RError):

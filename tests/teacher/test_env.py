@@ -143,7 +143,7 @@ def test_several_demonstrations_share_one_batch_each_env_on_its_own_scene():
     assert np.linalg.norm(starts[0, :2] - starts[1, :2]) > 1e-3
     env.episode_length_buf = torch.zeros(4, dtype=torch.long) + 1
     np.testing.assert_allclose(env._pose[:, :2], starts[env.demo, :2], atol=1e-3)
-    assert env.batch.models is not None and len(env.batch.models) == 4
+    assert env.physics.batch.models is not None and len(env.physics.batch.models) == 4
 
 
 def test_a_non_finite_action_or_observation_stops_naming_the_env_and_step():
