@@ -176,6 +176,9 @@ def teach(
     retries: Annotated[int, typer.Option("--retries", min=0, help="With --ray: submit a failed run this many more "
                                                                   "times (each resumes from its last checkpoint).")]
     = 2,
+    backend: Annotated[str | None, typer.Option("--backend", help="The physics: mujoco (C MuJoCo on CPU threads) or "
+                                                                  "warp (MuJoCo Warp's worlds on a GPU; the warp "
+                                                                  "extra). Default: mujoco.")] = None,
 ) -> None:
     """Train an object-specific teacher: residual PPO on the kinematic reference, rewarded for the demonstrated object
     motion and the human's contacts, with the guided-to-free dynamics curriculum."""
@@ -183,7 +186,7 @@ def teach(
         _fleet(fleet, {"--hand": hand, "--task": task, "--demos": demos, "--out": out, "--preset": preset,
                        "--no-tactile": no_tactile, "--no-curriculum": no_curriculum, "--iterations": iterations,
                        "--until-free": until_free, "--object": object_name, "--seed": seed, "--resume": resume,
-                       "--held-out": held_out,
+                       "--held-out": held_out, "--backend": backend,
                        "--reference": None if reference == "kinematic:contact" else reference}, ray, retries)
         return
     if ray is not None:
@@ -196,6 +199,12 @@ def teach(
     from t2r_toolkit.teacher.config import preset as make_preset
     from t2r_toolkit.teacher.train import teach as run_teach
 
+    if backend not in (None, "mujoco", "warp"):
+        raise T2RError(f"--backend {backend!r}: expected mujoco or warp")
+    if backend == "warp":  # before the demonstrations are retargeted: minutes wasted otherwise
+        from t2r_toolkit.teacher.physics_warp import cuda_device, require_warp
+
+        cuda_device(require_warp()[0])
     spec = get_plugins().hands.get(hand)
     get_plugins()["tasks"].get(task)
     progress = _Display()
@@ -206,6 +215,8 @@ def teach(
                          reference=reference)
     if until_free is not None:
         config = config.changed(curriculum={"extra_iterations": until_free})
+    if backend is not None:
+        config = config.changed(env={"backend": backend})
     try:
         result = run_teach(spec, demos, out=out, config=config, task=task, object=object_name, resume=resume,
                            progress=progress.iteration, data_progress=progress.data)

@@ -15,7 +15,8 @@ manifest of the checkpoints it selected (``teachers.json``), which the distillat
     preset = "cpu"
     seed = 0
     out = "runs/leap_pick_cube"
-    # optional: iterations, extra_iterations (train on until T_f = T), reference, no_tactile, no_curriculum, threads;
+    # optional: iterations, extra_iterations (train on until T_f = T), reference, no_tactile, no_curriculum, threads,
+    # backend ("mujoco" or "warp");
     # cpus, gpus: what its task asks of a Ray node (``t2r teach --fleet FLEET.toml --ray auto``)
 
     fleet = load_fleet("benchmarks/fleets/leap_four_tasks.toml")
@@ -33,7 +34,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Protocol
+from typing import Annotated, Literal, Protocol
 
 from pydantic import Field, field_validator
 
@@ -76,12 +77,14 @@ class FleetRun(StrictModel):
     1 thread ran 2x faster than 2, whose per-step barrier stalls whenever another process takes a core."""
     no_tactile: bool = False
     no_curriculum: bool = False
+    backend: Literal["mujoco", "warp"] | None = None
+    """`EnvConfig.backend`: C MuJoCo (default) or MuJoCo Warp's GPU worlds (``t2r teach --backend warp``)."""
     cpus: Annotated[float, Field(gt=0)] | None = None
     """CPUs the run's Ray task asks for (``--ray``). Default: its physics ``threads``, or 1 where those are 0 (all
     the node's CPUs: set ``threads`` on a cluster, or every run takes a whole node's cores)."""
     gpus: Annotated[float, Field(ge=0)] | None = None
-    """GPUs (or a share, 0.25) its Ray task asks for. Default: 1 where the preset's policy update runs on CUDA,
-    else 0."""
+    """GPUs (or a share, 0.25) its Ray task asks for. Default: 1 where the preset's policy update runs on CUDA or the
+    physics on MuJoCo Warp's GPU, else 0."""
 
     @field_validator("preset")
     @classmethod
@@ -101,13 +104,16 @@ class FleetRun(StrictModel):
             cfg = cfg.changed(curriculum={"extra_iterations": self.extra_iterations})
         if self.threads is not None:
             cfg = cfg.changed(env={"threads": self.threads})
+        if self.backend is not None:
+            cfg = cfg.changed(env={"backend": self.backend})
         return cfg
 
     def resources(self) -> dict[str, float]:
         """``{"num_cpus": ..., "num_gpus": ...}``: what its Ray task asks of a node."""
         cfg = self.config()
         cpus = self.cpus if self.cpus is not None else float(cfg.env.threads or 1)
-        gpus = self.gpus if self.gpus is not None else (1.0 if cfg.device.startswith("cuda") else 0.0)
+        on_gpu = cfg.device.startswith("cuda") or (cfg.env.backend == "warp" and cfg.env.warp.device != "cpu")
+        gpus = self.gpus if self.gpus is not None else (1.0 if on_gpu else 0.0)
         return {"num_cpus": cpus, "num_gpus": gpus}
 
 
