@@ -10,7 +10,8 @@ Per world count N, after ``--warmup`` steps, timed one control step at a time (e
   and the curriculum's start (T_f at 10 %: most frames hold the object on its reference), so resets, holds,
   rewards and observations are all in it;
 - ``raw``: ``mujoco_warp.step`` of the same model and N worlds, a control step's worth of physics steps (the env's
-  substeps) replayed as one captured CUDA graph (a plain loop on a CPU), from the env's state, nothing around it.
+  substeps) replayed as one captured graph (CUDA graph; Warp's CPU graph on a CPU), from the env's state,
+  nothing around it.
 
 Reported: control steps/s (env: N / median step time) and physics steps/s (x substeps) of both, medians and p95
 of the step times, and the ratio env/raw (the env's overhead: host mirrors, numpy rewards and observations).
@@ -100,12 +101,10 @@ def bench_raw(wp, env, steps: int, warmup: int) -> list[float]:
     m, d = physics.model, physics.data
     k = env.substeps
     with wp.ScopedDevice(physics.device):
-        graph = None
-        if physics.device.startswith("cuda"):
-            with wp.ScopedCapture() as capture:
-                for _ in range(k):
-                    mjw.step(m, d)
-            graph = capture.graph
+        with wp.ScopedCapture() as capture:  # Warp captures on its CPU device too
+            for _ in range(k):
+                mjw.step(m, d)
+        graph = capture.graph
         times = []
         for i in range(warmup + steps):
             t0 = time.perf_counter()

@@ -204,7 +204,7 @@ def teach(
     if backend == "warp":  # before the demonstrations are retargeted: minutes wasted otherwise
         from t2r_toolkit.teacher.physics_warp import cuda_device, require_warp
 
-        cuda_device(require_warp()[0])
+        cuda_device(require_warp())
     spec = get_plugins().hands.get(hand)
     get_plugins()["tasks"].get(task)
     progress = _Display()

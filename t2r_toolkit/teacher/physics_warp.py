@@ -6,7 +6,7 @@
 The env's arrays (``qpos``, ``qvel``, ``ctrl``, ``sensordata``, float64) are host mirrors: each call writes the
 state to the device (float32, MuJoCo Warp's precision), runs there and reads back the rows of the worlds it
 changed. `simulate` (the control step) runs every world at once: ``nstep`` times the hold of the guided worlds'
-object (a Warp kernel) then `mujoco_warp.step`, captured once as a CUDA graph on a GPU. A call for some worlds only
+object (a Warp kernel) then `mujoco_warp.step`, captured once as a graph (a CUDA graph on a GPU; Warp captures on its CPU device too). A call for some worlds only
 (`step` with a mask, `forward`: the resets) runs every world on the device and puts the others' state back.
 
 What differs from C MuJoCo (`CPhysics`): float32 arithmetic; the scenes of different demonstrations are one model
@@ -34,15 +34,15 @@ INSTALL = "pip install 't2r-toolkit[warp]' (mujoco-warp and warp-lang)"
 
 
 def require_warp():
-    """``(warp, mujoco_warp)``, or a one-line `PhysicsError` saying how to install them."""
+    """The ``warp`` module (mujoco_warp checked to be installed, imported where it is used), or a one-line
+    `PhysicsError` saying how to install them."""
     missing = [name for name in ("warp", "mujoco_warp") if importlib.util.find_spec(name) is None]
     if missing:
         raise PhysicsError(f"--backend warp needs MuJoCo Warp ({', '.join(missing)} not installed): {INSTALL}")
-    import mujoco_warp
     import warp
 
     warp.config.log_level = warp.LOG_WARNING  # not the banner and a line per module loaded
-    return warp, mujoco_warp
+    return warp
 
 
 def cuda_device(wp) -> str:
@@ -104,7 +104,9 @@ class WarpPhysics:
                  config=None):
         from t2r_toolkit.teacher.config import WarpConfig
 
-        wp, mjw = require_warp()
+        wp = require_warp()
+        import mujoco_warp as mjw
+
         self.config = cfg = config or WarpConfig()
         self._wp, self._mjw = wp, mjw
         self.device = cuda_device(wp) if cfg.device == "cuda" else cfg.device
@@ -192,7 +194,7 @@ class WarpPhysics:
         self._guided.assign(guided.astype(np.int32))
         self._held.assign(np.asarray(held, np.float32))
         with wp.ScopedDevice(self.device):
-            if self.device.startswith("cuda") and self.config.graph and nstep not in self._graphs:
+            if self.config.graph and nstep not in self._graphs:
                 with wp.ScopedCapture() as capture:  # compiles on the first call, as mujoco_warp's testspeed
                     self._substeps(nstep)
                 self._graphs[nstep] = capture.graph  # None where Warp cannot capture (no CUDA mempool)

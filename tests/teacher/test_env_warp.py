@@ -1,7 +1,7 @@
 """The teacher env on MuJoCo Warp (``env.backend = "warp"``) against the C MuJoCo env, on Warp's CPU device with 4
 worlds: the same observations, rewards and contacts step by step, within the tolerances below; the bad-install
-and no-GPU errors. The parity test is marked slow (Warp compiles its kernels for minutes on a CPU: ``pytest -m
-slow``; the default run deselects it)."""
+and no-GPU errors; the captured graph against plain launches. The parity tests are marked slow (Warp compiles its
+kernels for minutes on a CPU: ``pytest -m slow``; the default run deselects them)."""
 
 from __future__ import annotations
 
@@ -104,6 +104,29 @@ def test_warp_env_matches_the_c_env_on_warps_cpu_device():
                 time.perf_counter() - start, results)
 
 
+@pytest.mark.slow
+@needs_warp
+def test_a_control_step_replayed_as_a_graph_is_the_step_launched_kernel_by_kernel():
+    """The captured graph (what a GPU runs; Warp captures on its CPU device too) against plain launches: the same
+    state, bit for bit, through resets, holds and contacts."""
+    d = data(push_reference(), reference("still", T=30, seed=1, randomize=True))
+    envs = []
+    for graph in (True, False):
+        cfg = CFG.changed(env={"backend": "warp", "warp": {"device": "cpu", "graph": graph}})
+        env = TeacherEnv(leap(), d, cfg, num_envs=4, random_start=False)
+        env.episode_length_buf = torch.tensor([0, 0, 20, 20])
+        envs.append(env)
+    zero = torch.zeros(4, envs[0].num_actions)
+    touched = 0.0
+    for _ in range(16):  # envs 2 and 3 reach their last frame and restart: a masked reset between graph launches
+        for env in envs:
+            env.step(zero)
+        np.testing.assert_array_equal(envs[0].physics.qpos, envs[1].physics.qpos)
+        np.testing.assert_array_equal(envs[0].physics.sensordata, envs[1].physics.sensordata)
+        touched = max(touched, float(envs[0].last.forces.sum()))
+    assert touched > 1.0  # the push pressed the cube: contacts went through both paths
+
+
 def test_without_mujoco_warp_teach_backend_warp_is_a_one_line_error(monkeypatch, tmp_path):
     import t2r_toolkit.teacher.physics_warp as pw
 
@@ -129,3 +152,13 @@ def test_teach_backend_warp_without_a_cuda_device_says_so(tmp_path):
             "--backend", "warp")
     assert r.code == 2 and "error: --backend warp: Warp finds no CUDA device" in r.err, r.err
     assert not (tmp_path / "run").exists()
+
+
+def test_a_fleet_run_on_warp_asks_its_ray_task_for_a_gpu():
+    from t2r_toolkit.teacher.fleet import FleetRun
+
+    run = FleetRun(hand="leap", task="pick", object="cube", demos="d", held_out="h", out="runs/a", preset="cpu", backend="warp")
+    assert run.config().env.backend == "warp"
+    assert run.resources() == {"num_cpus": 1.0, "num_gpus": 1.0}
+    assert FleetRun(hand="leap", task="pick", object="cube", demos="d", held_out="h", out="runs/a", preset="cpu").resources() == \
+        {"num_cpus": 1.0, "num_gpus": 0.0}
