@@ -2,7 +2,9 @@
 
 - `lerobot`: `export_lerobot`, `ExportOptions` (``t2r export lerobot``); `foxglove`: `export_foxglove`
   (``t2r export foxglove``, a companion MCAP in Foxglove's schemas), `scene` its robot geoms;
-- `episode`: `robot_episode` (retarget, simulate, render one demonstration), `episode_cameras`;
+- `episode`: `robot_episode` (retarget, simulate, render one demonstration), `episode_cameras`; `produce`: one
+  demonstration's episode with its videos encoded (`make_episode`), in process or in a Ray task (`parallel`,
+  ``--ray``);
 - `dataset`: `DatasetWriter`, the LeRobot v3.0 layout with pyarrow; `features`: the feature table; `stats`;
 - `render`: `FrameRenderer` (headless MuJoCo rendering, EGL or OSMesa); `video`: `VideoWriter` (PyAV, AV1);
 - `processing`: the frame-processor interface (`FrameProcessor`, `CameraFrame`); `classical` the built-in one,

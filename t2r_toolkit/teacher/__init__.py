@@ -2,7 +2,8 @@
 
 - `config`: presets (``paper``, ``cpu``, ``tiny``), reward scales, observation groups, curriculum, PPO;
 - `data`: `TeacherData`, the frozen input, built from demonstrations (`teacher_data_from_demos`);
-- `env`: `TeacherEnv`, rsl-rl's `VecEnv` on `mujoco.batch.Batch`; `rewards`, `curriculum`: its parts;
+- `env`: `TeacherEnv`, rsl-rl's `VecEnv`; `rewards`, `curriculum`: its parts; `physics`: its N simulations on
+  `mujoco.batch.Batch` or (``--backend warp``, `physics_warp`) MuJoCo Warp's worlds;
 - `train`: `teach` / `train`, rsl-rl's `OnPolicyRunner` into a run folder (`run`: folder, manifest, resume checks);
 - `policy`: `Teacher.load(run)`, free-dynamics rollouts; `export`: `export_rollouts` for distillation;
 - `select`: a checkpoint chosen by object tracking on held-out demonstrations (`select_checkpoint`);
