@@ -130,13 +130,13 @@ def test_a_control_step_replayed_as_a_graph_is_the_step_launched_kernel_by_kerne
 def test_without_mujoco_warp_teach_backend_warp_is_a_one_line_error(monkeypatch, tmp_path):
     import t2r_toolkit.teacher.physics_warp as pw
 
-    real = importlib.util.find_spec
-    monkeypatch.setattr(pw.importlib.util, "find_spec", lambda name, *a: None if name == "mujoco_warp" else
+    real = importlib.util.find_spec  # neither installed, as on a machine without the warp extra (CI)
+    monkeypatch.setattr(pw.importlib.util, "find_spec", lambda name, *a: None if name in ("warp", "mujoco_warp") else
                         real(name, *a))
     r = t2r("teach", "--hand", "leap", "--task", "pick", "--demos", str(tmp_path), "--out", str(tmp_path / "run"),
             "--backend", "warp")
     assert r.code == 2 and r.err.strip().splitlines()[-1] == (
-        "error: --backend warp needs MuJoCo Warp (mujoco_warp not installed): pip install 't2r-toolkit[warp]' "
+        "error: --backend warp needs MuJoCo Warp (warp, mujoco_warp not installed): pip install 't2r-toolkit[warp]' "
         "(mujoco-warp and warp-lang)"), r.err
 
 
