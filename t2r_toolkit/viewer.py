@@ -1,8 +1,10 @@
 """Show any MuJoCo model in viser: one mesh per geom, one frame per body, regions recoloured by contact state.
 
 viser has no MJCF loader, so `MjView` builds a triangle mesh per geom (primitives through trimesh, mesh
-geoms from the model's own vertices) under a frame per body; `update(data)` moves only the body frames (a
-handful of messages per tick, not one per geom). Several hands side by side are several `MjView`s with
+geoms from the model's own vertices) under a frame per body, the frames nested along the kinematic tree;
+`update(data)` sends only the body frames whose pose relative to their parent moved by more than a tolerance (a
+wrist move is one frame, a finger joint one orientation; never one message per geom). Several hands side by side
+are several `MjView`s with
 different ``offset``s under different roots. The server binds 127.0.0.1 unless told otherwise (viser's own
 default is every interface), and takes WebSocket connections only from its own page (`OriginCheck`): the viewer's
 buttons start, stop and discard episodes, and any web page open in the same browser could otherwise drive them.
@@ -12,11 +14,11 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import math
 import socket
 import threading
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
 from http import HTTPStatus
 from typing import Any
 from urllib.parse import urlsplit
@@ -190,33 +192,65 @@ def geom_mesh(model: mujoco.MjModel, geom: int) -> trimesh.Trimesh | None:
     return None
 
 
-@dataclass
-class _Body:
-    frame: object
-    body: int
+POSITION_TOLERANCE_M = 2e-4
+"""[m] a body frame's position is sent again once it is this far from the one last sent ..."""
+ANGLE_TOLERANCE_RAD = 2e-3
+"""... and its orientation once it has turned this much (0.11 deg; 0.2 mm at a 10 cm finger, under a pixel of the
+default 1280-pixel view); a fingertip at the end of a four-link chain is then at most about 1 mm off."""
+
+
+def quat_conj_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """conj(a) * b for unit quaternions (N, 4) wxyz: b's rotation in a's frame."""
+    w0, v0 = a[:, :1], -a[:, 1:]
+    w1, v1 = b[:, :1], b[:, 1:]
+    return np.hstack([w0 * w1 - np.sum(v0 * v1, axis=1, keepdims=True), w0 * v1 + w1 * v0 + np.cross(v0, v1)])
+
+
+def rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """conj(q) applied to vectors (N, 3), q (N, 4) unit wxyz: world vectors in q's frame."""
+    w, u = q[:, :1], -q[:, 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
 
 
 class MjView:
     """A MuJoCo model in a viser scene under ``root`` (e.g. ``/leap``), shifted by ``offset`` [m].
 
-    ``groups``: geom groups to show (MuJoCo's default groups 0-2; sites and group-3 helpers are hidden).
+    ``groups``: geom groups to show (MuJoCo's default groups 0-2; sites and group-3 helpers are hidden). A body's
+    frame is sent again once its pose relative to its parent frame moved more than ``position_tolerance_m`` [m] or
+    turned more than ``angle_tolerance_rad`` [rad] from the pose last sent (0 sends every change).
     """
 
     def __init__(self, server, model: mujoco.MjModel, *, root: str = "/scene",
-                 offset: Sequence[float] = (0.0, 0.0, 0.0), groups: Sequence[int] = (0, 1, 2)):
+                 offset: Sequence[float] = (0.0, 0.0, 0.0), groups: Sequence[int] = (0, 1, 2),
+                 position_tolerance_m: float = POSITION_TOLERANCE_M, angle_tolerance_rad: float = ANGLE_TOLERANCE_RAD):
         self.server = server
         self.model = model
         self.root = root.rstrip("/")
         self.offset = np.asarray(offset, float)
-        self._bodies: list[_Body] = []
+        self.position_tolerance_m, self.angle_tolerance_rad = position_tolerance_m, angle_tolerance_rad
         self.meshes: dict[int, object] = {}
         self._base_colors: dict[int, tuple[int, int, int]] = {}
         shown = set(groups)
-        bodies_with_geoms = sorted({int(model.geom_bodyid[g]) for g in range(model.ngeom)
-                                    if model.geom_group[g] in shown})
-        for b in bodies_with_geoms:
-            frame = server.scene.add_frame(f"{self.root}/body_{b}", show_axes=False)
-            self._bodies.append(_Body(frame, b))
+        bodies = sorted({int(model.geom_bodyid[g]) for g in range(model.ngeom) if model.geom_group[g] in shown})
+        # each body's frame under the frame of its nearest shown ancestor (-1: the root, in the world + offset)
+        index = {b: i for i, b in enumerate(bodies)}
+        parents, paths = [], {}
+        for b in bodies:
+            a = int(model.body_parentid[b]) if b else -1
+            while a > 0 and a not in index:
+                a = int(model.body_parentid[a])
+            parent = index.get(a, -1)
+            parents.append(parent)
+            paths[b] = f"{paths[bodies[parent]] if parent >= 0 else self.root}/body_{b}"
+        self.bodies = np.array(bodies, int)
+        """The shown bodies (those with a shown geom), parents before children."""
+        self._parent = np.array(parents, int)
+        self._frames = [server.scene.add_frame(paths[b], show_axes=False) for b in bodies]
+        self._sent_pos = np.full((len(bodies), 3), np.nan)
+        self._sent_quat = np.full((len(bodies), 4), np.nan)
+        self.sent = 0
+        """Frame poses sent so far (a position or an orientation each)."""
         for g in range(model.ngeom):
             if model.geom_group[g] not in shown or model.geom_rgba[g, 3] == 0:
                 continue
@@ -226,17 +260,45 @@ class MjView:
             color = tuple(int(c) for c in np.clip(model.geom_rgba[g, :3] * 255, 0, 255))
             name = model.geom(g).name or f"geom_{g}"
             handle = server.scene.add_mesh_simple(
-                f"{self.root}/body_{model.geom_bodyid[g]}/{name.replace('/', '_')}",
+                f"{paths[int(model.geom_bodyid[g])]}/{name.replace('/', '_')}",
                 vertices=mesh.vertices.astype(np.float32), faces=mesh.faces.astype(np.uint32), color=color,
                 position=model.geom_pos[g], wxyz=model.geom_quat[g], flat_shading=False)
             self.meshes[g] = handle
             self._base_colors[g] = color
 
-    def update(self, data: mujoco.MjData) -> None:
-        """Move every body frame to its pose in ``data`` (call inside ``server.atomic()`` to batch)."""
-        for body in self._bodies:
-            body.frame.position = data.xpos[body.body] + self.offset
-            body.frame.wxyz = data.xquat[body.body]
+    def update(self, data) -> None:
+        """Move the body frames to their poses in ``data`` (anything with ``xpos`` (nbody, 3) [m] and ``xquat``
+        (nbody, 4) wxyz in the world, e.g. `mujoco.MjData`); call inside ``server.atomic()`` to batch. Only the
+        frames whose pose relative to their parent frame changed by more than the tolerances are sent."""
+        p_world = np.asarray(data.xpos, float)[self.bodies]
+        q_world = np.asarray(data.xquat, float)[self.bodies]
+        root = self._parent < 0
+        parent = np.where(root, 0, self._parent)
+        q_parent, p_parent = q_world[parent], p_world[parent]
+        pos = np.where(root[:, None], p_world + self.offset, rotate_inverse(q_parent, p_world - p_parent))
+        quat = np.where(root[:, None], q_world, quat_conj_mul(q_parent, q_world))
+        moved = ~(np.linalg.norm(pos - self._sent_pos, axis=1) <= self.position_tolerance_m)  # NaN: never sent
+        cos_half = np.abs(np.sum(quat * self._sent_quat, axis=1))
+        turned = ~(cos_half >= math.cos(0.5 * self.angle_tolerance_rad))
+        for i in np.flatnonzero(moved):
+            self._frames[i].position = pos[i]
+        for i in np.flatnonzero(turned):
+            self._frames[i].wxyz = quat[i]
+        self._sent_pos[moved], self._sent_quat[turned] = pos[moved], quat[turned]
+        self.sent += int(moved.sum() + turned.sum())
+
+    def shown_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """The world poses the page draws the shown bodies (`bodies`) at, from the frames last sent: positions
+        (N, 3) [m] (the offset included) and orientations (N, 4) wxyz; NaN before the first `update`."""
+        pos, quat = np.empty_like(self._sent_pos), np.empty_like(self._sent_quat)
+        for i, parent in enumerate(self._parent):
+            if parent < 0:
+                pos[i], quat[i] = self._sent_pos[i], self._sent_quat[i]
+                continue
+            q = quat[parent:parent + 1]
+            pos[i] = pos[parent] + rotate_inverse(q * [1.0, -1.0, -1.0, -1.0], self._sent_pos[i:i + 1])[0]
+            quat[i] = quat_conj_mul(q * [1.0, -1.0, -1.0, -1.0], self._sent_quat[i:i + 1])[0]
+        return pos, quat
 
     def color_geoms(self, geoms: Sequence[int], color: tuple[int, int, int] | None) -> None:
         """Recolour geoms (None restores the model's colour); only sends when the colour changes."""

@@ -313,6 +313,8 @@ def test_a_remote_retargeter_gives_the_local_targets_and_raises_its_errors(pick)
 def test_the_view_matches_hands_by_label_while_one_has_no_target_yet(pick, tmp_path):
     """A tick publishes only the hands that have a target; the viewer must not draw one hand with another's poses
     (LEAP and Allegro have different bodies: that raised IndexError, or drew silently wrong)."""
+    from dataclasses import replace
+
     from t2r_toolkit.collect.state import HandView, LiveState
     from t2r_toolkit.collect.view import CollectView
     from t2r_toolkit.viewer import serve
@@ -323,15 +325,29 @@ def test_the_view_matches_hands_by_label_while_one_has_no_target_yet(pick, tmp_p
     server = serve(port=0)
     try:
         view = CollectView(server, collector, follow_object=False)
-        leap_before = [np.array(b.frame.position) for b in view.views[0]._bodies]
+        leap, allegro_view = view.views
+        leap_before = leap.shown_poses()
         allegro = collector.hands[1]
-        xpos = allegro.rec.data.xpos.copy() + [0.0, 0.0, 0.05]
+        data = allegro.rec.data
+        data.qpos[:] = np.linspace(0.1, 0.4, allegro.rec.model.nq)  # every joint bent: rotations all along the chains
+        mujoco.mj_kinematics(allegro.rec.model, data)
+        xpos = data.xpos.copy() + [0.0, 0.0, 0.05]
         hv = HandView(allegro.label, xpos, allegro.rec.data.xquat.copy(), np.zeros(8, bool), None, np.zeros(8))
         view.update(LiveState(1, (hv,), None, None, None, "idle"))  # LEAP has no target yet
-        for body, before in zip(view.views[0]._bodies, leap_before):
-            np.testing.assert_array_equal(np.array(body.frame.position), before)
-        for body in view.views[1]._bodies:
-            np.testing.assert_allclose(np.array(body.frame.position), xpos[body.body] + view.offsets[2], atol=1e-6)
+        np.testing.assert_array_equal(leap.shown_poses()[0], leap_before[0])  # (NaN: never drawn)
+        # the nested frames put every body where its simulation is
+        pos, quat = allegro_view.shown_poses()
+        b = allegro_view.bodies
+        np.testing.assert_allclose(pos, xpos[b] + view.offsets[2], atol=1e-9)
+        assert np.all(np.abs(np.sum(quat * allegro.rec.data.xquat[b], axis=1)) > 1 - 1e-12)
+        # a move below the tolerances sends nothing; one above it sends only the root's position
+        sent = allegro_view.sent
+        view.update(LiveState(2, (replace(hv, xpos=xpos + 1e-5),), None, None, None, "idle"))
+        assert allegro_view.sent == sent
+        view.update(LiveState(3, (replace(hv, xpos=xpos + [0.0, 0.01, 0.0]),), None, None, None, "idle"))
+        assert allegro_view.sent == sent + 1
+        np.testing.assert_allclose(allegro_view.shown_poses()[0], xpos[b] + [0.0, 0.01, 0.0] + view.offsets[2],
+                                   atol=1e-9)
     finally:
         server.stop()
         for h in collector.hands:

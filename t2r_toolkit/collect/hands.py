@@ -4,6 +4,7 @@ process (`RemoteRetargeter`), and its simulation (`HandSim`)."""
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections import deque
@@ -97,6 +98,10 @@ class HandSim:
         self.human_index = np.array([HUMAN_REGIONS.index(r.human) for r in spec.tactile_regions.values()])
         self.regions = tuple(spec.tactile_regions)
         self.target = None
+        self.target_t_host = math.nan
+        """`time.time` [s] at which the hand frame behind `target` reached this machine (its ``t_host``)."""
+        self._submitted: deque[tuple[float, float]] = deque(maxlen=16)
+        """(t, t_host) of the frames submitted lately: a target names its frame by ``t`` only."""
         self.state: ContactState | None = None
         self.errors: dict[str, int] = {}
         self.worker = RetargetWorker(label, retargeter.push)
@@ -117,6 +122,7 @@ class HandSim:
         if needs.history > 1:
             self.history.append(obs)
             obs = replace(obs, history=tuple(self.history))
+        self._submitted.append((frame.t, frame.t_host))
         self.worker.submit(obs)
 
     def take(self, deadline: float) -> None:
@@ -142,6 +148,7 @@ class HandSim:
             raise T2RError(f"retargeter for {self.label!r} gives no base targets (a fixed wrist); "
                            "collect drives the hand's floating base: use a free-wrist retargeter")
         self.target = target
+        self.target_t_host = next((host for t, host in reversed(self._submitted) if t == target.t), math.nan)
 
     def reset(self, pose: np.ndarray) -> None:
         self.rec.reset(self.target.q, self.target.q_base, pose)

@@ -416,8 +416,10 @@ class Collector(EpisodeControl):
                 continue
             d = h.rec.data
             human = None if human9 is None else human9[h.human_index]
-            views.append(HandView(h.label, d.xpos.copy(), d.xquat.copy(), h.state.contact, human, h.state.forces))
-        self._state = LiveState(self.tick_count, tuple(views), hand_frame, human9, pose, self.episode_state)
+            views.append(HandView(h.label, d.xpos.copy(), d.xquat.copy(), h.state.contact, human, h.state.forces,
+                                  h.target_t_host))
+        self._state = LiveState(self.tick_count, tuple(views), hand_frame, human9, pose, self.episode_state,
+                                time.time())
         with self._ticked:
             self._ticked.notify_all()
 

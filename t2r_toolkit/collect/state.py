@@ -49,6 +49,8 @@ class HandView:
     human: np.ndarray | None
     """(K,) bool: the human's touch on the paired regions."""
     forces: np.ndarray
+    frame_t_host: float = math.nan
+    """`time.time` [s] at which the hand frame this pose follows from reached the machine (NaN: unknown)."""
 
 
 @dataclass(frozen=True)
@@ -63,3 +65,5 @@ class LiveState:
     object_pose: np.ndarray | None
     episode: str
     """idle | recording N | stopped N (keep or discard?)"""
+    t_host: float = math.nan
+    """`time.time` [s] when the tick published this state."""

@@ -7,7 +7,9 @@ state (`t2r_toolkit.viewer`: MATCH, MISSED, EXTRA, IDLE). The columns follow the
 keeps its object at its place, only the height changes), so hands never drift into their neighbours. A status panel shows the loop rate, the per-stage
 latency (p50/p95), dropped frames and stale sources; buttons start, stop, keep or discard an episode.
 
-The view runs in its own thread at its own rate from `Collector.snapshot`, so a slow browser never slows the loop.
+The view runs in its own thread at its own rate (``viewer_hz``, at most `MAX_SHARE` of the wall time) right after a
+tick, so a slow browser never slows the loop; it sends only what changed: body frames that moved past `MjView`'s
+tolerances, region colours whose contact state changed.
 """
 
 from __future__ import annotations
@@ -40,6 +42,9 @@ BONES = ((0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (7, 8), (0, 9),
 BONE_REGION = [0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, -1, -1, -1]
 """The human region (index into T1..P4) a bone lights with: each finger's chain with its tip, -1 never."""
 STATUS_HZ = 4.0
+MAX_SHARE = 0.3
+"""The viewer thread spends at most this share of the wall time drawing: on a machine too busy to draw at
+``viewer_hz`` it draws less often rather than hold the GIL the loop's tick needs (the loop keeps its rate)."""
 CAMERA_FOV_DEG = 45.0
 
 
@@ -66,9 +71,11 @@ def human_points(hand_frame) -> np.ndarray:
 class CollectView:
     """The live scene of a `Collector` on a viser ``server`` (see the module docstring)."""
 
-    def __init__(self, server, collector, *, rate_hz: float | None = None, follow_object: bool = True):
+    def __init__(self, server, collector, *, rate_hz: float | None = None, follow_object: bool = True,
+                 max_share: float = MAX_SHARE):
         self.server, self.collector = server, collector
         self.rate_hz = rate_hz or collector.options.viewer_hz
+        self.max_share = max_share
         self.follow_object = follow_object
         hands = collector.hands
         n = len(hands) + 1
@@ -109,6 +116,9 @@ class CollectView:
                                                   np.full((len(HUMAN_REGIONS), 3), SKELETON, np.uint8),
                                                   point_size=0.016, point_shape="circle", visible=False)
         self._touch_colors: np.ndarray | None = None
+        self._bone_colors: np.ndarray | None = None
+        self._shown_contact: dict[str, tuple] = {}
+        """label -> (robot contact, human touch) last coloured."""
         # the operator's view: from behind the table (-x), 35 degrees down, far enough for every column
         distance = 0.35 + 0.42 * n * COLUMN_SPACING
         target = np.array([obj[0], obj[1], obj[2] + 0.05])
@@ -166,7 +176,9 @@ class CollectView:
                     self.update(state)
                 except Exception as exc:  # noqa: BLE001 - a viewer problem must never stop the recording
                     log.warning("viewer update failed: %s: %s", type(exc).__name__, exc)
-                self.collector.timings.add("viewer", 1e3 * (time.perf_counter() - t0))
+                busy = time.perf_counter() - t0
+                self.collector.timings.add("viewer", 1e3 * busy)
+                next_update = max(next_update, t0 + busy / self.max_share)
             if time.monotonic() >= self._next_status:
                 self._next_status = time.monotonic() + 1.0 / STATUS_HZ
                 self.show_status(self.collector.status())
@@ -188,7 +200,10 @@ class CollectView:
                     continue
                 view.offset = self.offsets[i + 1] - self._shift
                 view.update(hv)  # HandView has the xpos/xquat MjView reads
-                highlighter.show(hv.contact, hv.human)
+                shown = self._shown_contact.get(label)
+                if shown is None or not (np.array_equal(shown[0], hv.contact) and _same(shown[1], hv.human)):
+                    highlighter.show(hv.contact, hv.human)
+                    self._shown_contact[label] = (np.array(hv.contact), None if hv.human is None else np.array(hv.human))
             if state.object_pose is not None:
                 self.object.position = state.object_pose[:3] + self.offsets[0] - self._shift
                 self.object.wxyz = state.object_pose[3:]
@@ -208,7 +223,9 @@ class CollectView:
         touch = np.zeros(len(HUMAN_REGIONS), bool) if touch is None else np.asarray(touch, bool)
         colors = np.array([HUMAN_TOUCH if r >= 0 and touch[r] else SKELETON for r in BONE_REGION], np.uint8)
         self.skeleton.points = pts[np.array(BONES)].astype(np.float32)
-        self.skeleton.colors = np.repeat(colors[:, None, :], 2, axis=1)
+        if self._bone_colors is None or not np.array_equal(colors, self._bone_colors):
+            self.skeleton.colors = np.repeat(colors[:, None, :], 2, axis=1)
+            self._bone_colors = colors
         self.skeleton.visible = True
         # the regions' points: fingertips T1..T5 (keypoints 4, 8, 12, 16, 20), then the palm centres P1..P4
         self.touch_points.points = pts[[4, 8, 12, 16, 20, 21, 22, 23, 24]].astype(np.float32)
@@ -238,6 +255,10 @@ def status_markdown(status: dict) -> str:
         lines.append("")
         lines.append("**retarget errors** " + ", ".join(f"{k}: {v}" for k, v in errors.items()))
     return "\n".join(lines)
+
+
+def _same(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
 
 
 def _num(x: float, digits: int = 1) -> str:
