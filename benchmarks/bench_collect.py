@@ -3,8 +3,8 @@
 Configurations, each over one synthetic pick streamed in real time (the synthetic demonstrator's driver; the tests'
 scripted pick replayed when no synthetic pick can be made):
 
-- ``leap``: LEAP alone at 60 Hz (goal: >= 60 Hz, compute p95 <= 15 ms);
-- ``three``: three hands side by side at 60 Hz (allegro_right when registered, else LEAPs; goal: >= 30 Hz);
+- ``leap``: LEAP alone (goal, with the viewer and the browser: >= 90 Hz at ``--rate 90``, compute p95 <= 10 ms);
+- ``three``: three hands side by side (allegro_right when registered, else LEAPs; goal: >= 60 Hz at ``--rate 60``);
 
 each headless (the baseline: the loop alone) and with `CollectView` on a viser server with headless Chromium
 connected and rendering on the same cores. Reported per run: loop rate [Hz] (ticks per second from the first tick
@@ -12,9 +12,10 @@ to the last), late (skipped) ticks and how many of them a tick computing past it
 loop's thread woke late for), the wake-up delays a separate sleeping process saw during the run (`WakeProbe`: what
 the machine does to any thread), p50/p95 [ms] of every stage (read, retarget, sim, record, compute = their sum
 per tick, compute_cpu = the tick thread's CPU time for them, viewer = one viewer update), viewer updates per
-second, the cores used during the run (this process, its retargeting processes, the browser's processes, every other
-process on the machine)
-and the load average before it. Other work on the same cores shows in the wall-time latencies; compute_cpu is what
+second and body poses sent per update, the cores used during the run (this process, its retargeting processes, the
+browser's processes, every other process on the machine), the load average before and after it, and with the viewer
+the end-to-end latency from a hand frame's arrival to the browser drawing the pose it led to (`page_latency`: a
+marker in the scene read back from the page over the DevTools protocol; goal: median <= 50 ms). Other work on the same cores shows in the wall-time latencies; compute_cpu is what
 the loop itself costs whatever the load.
 
     python benchmarks/bench_collect.py [--repeats 3] [--out benchmarks/results/collect.json] [--retargeter NAME]
@@ -43,9 +44,15 @@ from t2r_toolkit.collect.view import CollectView
 from t2r_toolkit.plugins import get_plugins
 from t2r_toolkit.viewer import serve
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from page_latency import Browser, MarkedView, latency_summary  # noqa: E402
+
 CHROMIUM = Path("/usr/bin/chromium")
-GOALS = {"leap": {"rate_hz": 60.0, "compute_p95_ms": 15.0}, "three": {"rate_hz": 30.0, "compute_p95_ms": 15.0}}
-"""The issue's goals on a 2-core machine: loop rate [Hz] and compute latency p95 [ms]."""
+GOALS = {"leap": {"rate_hz": 90.0, "compute_p95_ms": 10.0}, "three": {"rate_hz": 60.0, "compute_p95_ms": 15.0}}
+"""The issue's goals on a 2-core machine, viewer and browser included: loop rate [Hz] (at ``--rate`` 90 for LEAP, 60
+for three hands; met within 0.5 %) and compute latency p95 [ms]."""
+LATENCY_GOAL_MS = 50.0
+"""Frame arrival -> the browser drawing the pose, median (the paper: 122 ms to its VR headset)."""
 
 
 CANDIDATES = ("synthetic:pick?object=cylinder&style=power&seed=0", "synthetic:pick?object=cylinder&style=tripod&seed=0",
@@ -74,14 +81,6 @@ def pick_source(folder: Path) -> tuple[str, str]:
 
     path = scripted_pick(folder / "scripted_pick.mcap", seconds=8.0)
     return f"replay:{path}", "the tests' scripted pick (no synthetic pick available), replayed in real time"
-
-
-def start_chromium(url: str, profile: str, size=(1280, 720)) -> subprocess.Popen:
-    return subprocess.Popen(
-        [str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
-         f"--window-size={size[0]},{size[1]}", url], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        start_new_session=True)
 
 
 def group_cpu_s(pgid: int) -> float:
@@ -161,19 +160,22 @@ def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: f
     load = os.getloadavg()[0]
     opt = CollectOptions(hands=hands, sources=(source,), out=out, episodes=1, rate_hz=rate, keep_timings=True,
                          retargeter=retargeter)
-    server = proc = None
+    server = proc = browser = None
     views: list[CollectView] = []
+    latency = None
     try:
         if viewer:
             server = serve(port=0)
-            collector = Collector(opt, viewer_factory=lambda c: views.append(CollectView(server, c)) or views[-1])
-            profile = tempfile.mkdtemp(prefix="chromium-")
-            proc = start_chromium(f"http://127.0.0.1:{server.get_port()}", profile)
+            collector = Collector(opt, viewer_factory=lambda c: views.append(MarkedView(server, c)) or views[-1])
+            browser = Browser(CHROMIUM, f"http://127.0.0.1:{server.get_port()}", tempfile.mkdtemp(prefix="chromium-"))
+            proc = browser.proc
             deadline = time.monotonic() + 60
             while not server.get_clients() and time.monotonic() < deadline:
                 time.sleep(0.1)
             client = next(iter(server.get_clients().values()))
             client.get_render(90, 160, timeout=120.0)  # the page has drawn its first frame: rendering from now on
+            browser.hook()
+            offset = browser.clock_offset_ms()
         else:
             collector = Collector(opt)
         shot: dict = {}
@@ -202,10 +204,12 @@ def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: f
                  "other_processes": round(max(0.0, machine - loop_cores - retarget_cores - browser_cores), 2)}
         if shooter is not None:
             shooter.join(60.0)
+        if browser is not None:
+            time.sleep(0.3)  # the last update drawn
+            latency = latency_summary(views[0], browser.notes(), *offset)
     finally:
-        if proc is not None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(10)
+        if browser is not None:
+            browser.close()
         if server is not None:
             server.stop()
     timings = collector.timings.all
@@ -217,8 +221,13 @@ def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: f
         "late_ticks_compute": collector.late_ticks_compute, "machine_wake_delays": machine_delays,
         "latency_ms": {s: percentiles(timings[s]) for s in STAGES},
         "viewer_updates_per_s": round(views[0].updates / wall, 1) if views else None,
+        "viewer_poses_sent_per_update": round(sum(getattr(v, "sent", 0) for v in views[0].views)
+                                              / max(1, views[0].updates), 1) if views else None,
+        "viewer_update_cpu_ms": percentiles(views[0].cpu_ms) if views else None,
+        "latency": latency,
         "cpu_cores_used": cores,
         "load_average_before": round(load, 2),
+        "load_average_after": round(os.getloadavg()[0], 2),
         "episode": collector.summaries[0].as_dict() if collector.summaries else None,
     }
     if shot:
@@ -265,6 +274,7 @@ def main() -> None:
                         help="PNG of the viewer (human, LEAP, the second hand) during one more, untimed pick")
     parser.add_argument("--only", choices=("leap", "three"), default=None)
     parser.add_argument("--repeats", type=int, default=3, help="runs per configuration (the machine is shared)")
+    parser.add_argument("--viewer-only", action="store_true", help="skip the headless runs")
     args = parser.parse_args()
     names = get_plugins().hands.names()
     second = "allegro_right" if "allegro_right" in names else "leap"
@@ -277,7 +287,7 @@ def main() -> None:
             if args.only and name != args.only:
                 continue
             for viewer in (False, True):
-                if viewer and not CHROMIUM.exists():
+                if viewer and not CHROMIUM.exists() or args.viewer_only and not viewer:
                     continue
                 for repeat in range(args.repeats):
                     r = run(hands, source, folder / f"{name}_{int(viewer)}_{repeat}", viewer=viewer, rate=args.rate,
@@ -288,7 +298,9 @@ def main() -> None:
                     print(f"{name:5s} viewer={viewer!s:5s} {r['rate_hz']:6.1f} Hz  late {r['late_ticks']:4d} "
                           f"(compute {r['late_ticks_compute']}, probe {r['machine_wake_delays']})  "
                           + "  ".join(f"{s} {lat[s]['p50']}/{lat[s]['p95']}" for s in STAGES if lat[s]["n"])
-                          + f"  cores {r['cpu_cores_used']}  load {r['load_average_before']}", flush=True)
+                          + f"  cores {r['cpu_cores_used']}  load {r['load_average_before']}"
+                          + (f"  poses/update {r['viewer_poses_sent_per_update']}  latency "
+                             f"{r['latency']['frame_to_drawn_ms']}" if r["latency"] else ""), flush=True)
         shot = None
         if args.screenshot is not None and CHROMIUM.exists():  # the cross-hand view, not timed
             shot = run(("leap", second), source, folder / "screenshot", viewer=True, rate=args.rate,
@@ -304,12 +316,19 @@ def main() -> None:
                 ("rate_hz", lambda r: r["rate_hz"]), ("compute_p95_ms", lambda r: r["latency_ms"]["compute"]["p95"]),
                 ("compute_cpu_p95_ms", lambda r: r["latency_ms"]["compute_cpu"]["p95"]),
                 ("load_average", lambda r: r["load_average_before"]))}
-            goal = GOALS[name]
-            med["goals"] = {**goal, "rate_met": med["rate_hz"] >= goal["rate_hz"],
+            goal = {**GOALS[name], "rate_hz": min(GOALS[name]["rate_hz"], args.rate)}
+            med["goals"] = {**goal, "rate_met": med["rate_hz"] >= 0.995 * goal["rate_hz"],
                             "compute_p95_met": med["compute_p95_ms"] <= goal["compute_p95_ms"]}
+            lat = [r["latency"]["frame_to_drawn_ms"] for r in mine if r.get("latency")]
+            if lat and all(x["n"] for x in lat):
+                med["latency_median_ms"] = float(np.median([x["median"] for x in lat]))
+                med["latency_p95_ms"] = float(np.median([x["p95"] for x in lat]))
+                med["goals"]["latency_median_ms"] = LATENCY_GOAL_MS
+                med["goals"]["latency_met"] = med["latency_median_ms"] <= LATENCY_GOAL_MS
             summary[f"{name}{'+viewer' if viewer else ''}"] = med
     result = {
-        "benchmark": "collect", "retargeter": args.retargeter, "source": what,
+        "benchmark": "collect", "retargeter": args.retargeter, "source": what, "rate": args.rate,
+        "load_average_at_end": [round(x, 2) for x in os.getloadavg()],
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
         "browser": "headless Chromium (software rendering), 1280x720, on the same cores" if CHROMIUM.exists() else None,
         "median_over_repeats": summary,

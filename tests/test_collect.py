@@ -112,8 +112,13 @@ def test_headless_episode_reads_and_matches_an_offline_reconstruction(pick, tmp_
     uri = f"replay:{pick}" if source == "scripted" else SYNTHETIC_PICK
     duration = 3.0 if source == "scripted" else 5.0
     opt = CollectOptions(hands=("leap",), sources=(uri,), out=tmp_path, duration=duration, episodes=1)
-    summaries = Collector(opt).run()
+    collector = Collector(opt)
+    summaries = collector.run()
     assert len(summaries) == 1 and summaries[0].kept and summaries[0].stopped_by == "duration"
+    # the last state names the arrival of the hand frame its pose follows from: before the tick, and recent
+    state = collector.snapshot()
+    age = state.t_host - state.hands[0].frame_t_host
+    assert 0.0 <= age < 0.5, age
     demo = read_demo(tmp_path / "episode_001.mcap")
     assert demo.complete
     ticks = demo["/collect/tick"].data

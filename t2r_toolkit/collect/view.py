@@ -185,7 +185,7 @@ class CollectView:
 
     # -- drawing ------------------------------------------------------------------------------------------
     def update(self, state) -> None:
-        """Move every hand and object, colour the regions, draw the human (one `server.atomic` batch)."""
+        """Move every hand and object, colour the regions, draw the human (one `server.atomic` batch, sent at once)."""
         self.updates += 1
         if self.follow_object and state.object_pose is not None:
             # every column keeps its object at its place on the floor (only the height changes): a task that
@@ -217,6 +217,8 @@ class CollectView:
             decided = not (recording or label.startswith("stopped"))
             self.buttons["keep"].disabled = decided
             self.buttons["discard"].disabled = decided
+        # viser sends in windows: a batch queued while its sender waits would otherwise wait up to a window (1/60 s)
+        self.server.flush()
 
     def _draw_human(self, hand_frame, touch) -> None:
         pts = human_points(hand_frame) + self.offsets[0] - self._shift
