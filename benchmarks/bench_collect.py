@@ -156,10 +156,10 @@ class WakeProbe:
 
 
 def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: float, retargeter: str = "kinematic",
-        screenshot: Path | None = None, screenshot_at: float = 5.0) -> dict:
+        screenshot: Path | None = None, screenshot_at: float = 5.0, viewer_hz: float = 30.0) -> dict:
     load = os.getloadavg()[0]
     opt = CollectOptions(hands=hands, sources=(source,), out=out, episodes=1, rate_hz=rate, keep_timings=True,
-                         retargeter=retargeter)
+                         retargeter=retargeter, viewer_hz=viewer_hz)
     server = proc = browser = None
     views: list[CollectView] = []
     latency = None
@@ -220,6 +220,7 @@ def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: f
         "wall_s": round(wall, 2), "late_ticks": collector.late_ticks,
         "late_ticks_compute": collector.late_ticks_compute, "machine_wake_delays": machine_delays,
         "latency_ms": {s: percentiles(timings[s]) for s in STAGES},
+        "viewer_hz": viewer_hz if viewer else None,
         "viewer_updates_per_s": round(views[0].updates / wall, 1) if views else None,
         "viewer_poses_sent_per_update": round(sum(getattr(v, "sent", 0) for v in views[0].views)
                                               / max(1, views[0].updates), 1) if views else None,
@@ -275,6 +276,7 @@ def main() -> None:
     parser.add_argument("--only", choices=("leap", "three"), default=None)
     parser.add_argument("--repeats", type=int, default=3, help="runs per configuration (the machine is shared)")
     parser.add_argument("--viewer-only", action="store_true", help="skip the headless runs")
+    parser.add_argument("--viewer-hz", type=float, default=30.0, help="the viewer's rate (the default's)")
     args = parser.parse_args()
     names = get_plugins().hands.names()
     second = "allegro_right" if "allegro_right" in names else "leap"
@@ -291,7 +293,7 @@ def main() -> None:
                     continue
                 for repeat in range(args.repeats):
                     r = run(hands, source, folder / f"{name}_{int(viewer)}_{repeat}", viewer=viewer, rate=args.rate,
-                            retargeter=args.retargeter)
+                            retargeter=args.retargeter, viewer_hz=args.viewer_hz)
                     r["config"], r["repeat"] = name, repeat
                     runs.append(r)
                     lat = r["latency_ms"]

@@ -11,10 +11,12 @@ from t2r_toolkit.types import HandMotionFrame, ObjectPoseFrame, TaxelFrame
 
 DEFAULT_SOURCE = "synthetic:pick"
 DEFAULT_RATE_HZ = 60.0
-STAGES = ("read", "retarget", "sim", "record", "compute", "compute_cpu", "viewer")
+STAGES = ("read", "retarget", "sim", "record", "compute", "compute_cpu", "viewer", "frame_to_view")
 """Latency stages [ms]: compute = read + retarget + sim + record of one tick (wall time), compute_cpu = the CPU
 time the tick thread spent on them (what the loop costs, without waiting for a core or the GIL), viewer = one
-viewer update."""
+viewer update, frame_to_view = from the arrival of the hand frame behind the poses a viewer update sends (the
+oldest over the hands) to that update's batch leaving for the browser (the page's receive and draw come on top:
+`benchmarks/page_latency.py`)."""
 KINDS = {HandMotionFrame: "hand", TaxelFrame: "glove", ObjectPoseFrame: "object"}
 PERIOD_FRAMES = 10
 """Frames before a stream's period is trusted for staleness ..."""

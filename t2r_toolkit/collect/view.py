@@ -178,6 +178,9 @@ class CollectView:
                     log.warning("viewer update failed: %s: %s", type(exc).__name__, exc)
                 busy = time.perf_counter() - t0
                 self.collector.timings.add("viewer", 1e3 * busy)
+                t_frame = min((hv.frame_t_host for hv in state.hands), default=math.nan)
+                if math.isfinite(t_frame):
+                    self.collector.timings.add("frame_to_view", 1e3 * (time.time() - t_frame))
                 next_update = max(next_update, t0 + busy / self.max_share)
             if time.monotonic() >= self._next_status:
                 self._next_status = time.monotonic() + 1.0 / STATUS_HZ
