@@ -266,7 +266,36 @@ def _render(collector, views, client, path: Path, at: float, info: dict) -> None
                  "human": None if state is None or state.human_touch is None else state.human_touch.astype(int).tolist()})
 
 
+def summarise(runs: list[dict], rate: float) -> dict:
+    """Per configuration (``leap``, ``leap+viewer``, ...): the medians over its runs, against `GOALS`."""
+    summary = {}
+    for name in GOALS:
+        for viewer in (False, True):
+            mine = [r for r in runs if r["config"] == name and r["viewer"] == viewer]
+            if not mine:
+                continue
+            med = {k: float(np.median([get(r) for r in mine])) for k, get in (
+                ("rate_hz", lambda r: r["rate_hz"]), ("compute_p95_ms", lambda r: r["latency_ms"]["compute"]["p95"]),
+                ("compute_cpu_p95_ms", lambda r: r["latency_ms"]["compute_cpu"]["p95"]),
+                ("load_average", lambda r: r["load_average_before"]))}
+            med["runs"] = len(mine)
+            goal = {**GOALS[name], "rate_hz": min(GOALS[name]["rate_hz"], rate)}
+            med["goals"] = {**goal, "rate_met": med["rate_hz"] >= 0.995 * goal["rate_hz"],
+                            "compute_p95_met": med["compute_p95_ms"] <= goal["compute_p95_ms"]}
+            lat = [r["latency"]["frame_to_drawn_ms"] for r in mine if r.get("latency")]
+            if lat and all(x["n"] for x in lat):
+                med["latency_median_ms"] = float(np.median([x["median"] for x in lat]))
+                med["latency_p95_ms"] = float(np.median([x["p95"] for x in lat]))
+                med["goals"]["latency_median_ms"] = LATENCY_GOAL_MS
+                med["goals"]["latency_met"] = med["latency_median_ms"] <= LATENCY_GOAL_MS
+            summary[f"{name}{'+viewer' if viewer else ''}"] = med
+    return summary
+
+
 def main() -> None:
+    import logging
+
+    logging.getLogger("websockets.server").setLevel(logging.CRITICAL)  # a browser's aborted pre-connection
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "collect.json")
     parser.add_argument("--rate", type=float, default=60.0)
@@ -308,26 +337,7 @@ def main() -> None:
             shot = run(("leap", second), source, folder / "screenshot", viewer=True, rate=args.rate,
                        screenshot=args.screenshot).get("screenshot")
             print(f"screenshot: {shot}")
-    summary = {}
-    for name in configs:
-        for viewer in (False, True):
-            mine = [r for r in runs if r["config"] == name and r["viewer"] == viewer]
-            if not mine:
-                continue
-            med = {k: float(np.median([get(r) for r in mine])) for k, get in (
-                ("rate_hz", lambda r: r["rate_hz"]), ("compute_p95_ms", lambda r: r["latency_ms"]["compute"]["p95"]),
-                ("compute_cpu_p95_ms", lambda r: r["latency_ms"]["compute_cpu"]["p95"]),
-                ("load_average", lambda r: r["load_average_before"]))}
-            goal = {**GOALS[name], "rate_hz": min(GOALS[name]["rate_hz"], args.rate)}
-            med["goals"] = {**goal, "rate_met": med["rate_hz"] >= 0.995 * goal["rate_hz"],
-                            "compute_p95_met": med["compute_p95_ms"] <= goal["compute_p95_ms"]}
-            lat = [r["latency"]["frame_to_drawn_ms"] for r in mine if r.get("latency")]
-            if lat and all(x["n"] for x in lat):
-                med["latency_median_ms"] = float(np.median([x["median"] for x in lat]))
-                med["latency_p95_ms"] = float(np.median([x["p95"] for x in lat]))
-                med["goals"]["latency_median_ms"] = LATENCY_GOAL_MS
-                med["goals"]["latency_met"] = med["latency_median_ms"] <= LATENCY_GOAL_MS
-            summary[f"{name}{'+viewer' if viewer else ''}"] = med
+    summary = summarise(runs, args.rate)
     result = {
         "benchmark": "collect", "retargeter": args.retargeter, "source": what, "rate": args.rate,
         "load_average_at_end": [round(x, 2) for x in os.getloadavg()],
