@@ -191,6 +191,7 @@ def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: f
         children0, startup = _children_cpu_s(), sum(pid_cpu_s(pid) for pid in remote)
         browser0 = group_cpu_s(proc.pid) if proc is not None else 0.0
         probe = WakeProbe(1.0 / rate)
+        renders0 = browser.renders() if browser is not None else 0
         collector.run()
         wall = time.monotonic() - t0
         retarget_cores = (_children_cpu_s() - children0 - startup) / wall if remote else 0.0
@@ -206,7 +207,8 @@ def run(hands: tuple[str, ...], source: str, out: Path, *, viewer: bool, rate: f
             shooter.join(60.0)
         if browser is not None:
             time.sleep(0.3)  # the last update drawn
-            latency = latency_summary(views[0], browser.notes(), *offset)
+            renders = round((browser.renders() - renders0) / (time.monotonic() - t0), 1)
+            latency = latency_summary(views[0], browser.notes(), *offset, renders_per_s=renders)
     finally:
         if browser is not None:
             browser.close()

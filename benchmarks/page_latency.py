@@ -49,9 +49,11 @@ PAGE_HOOK = f"""
   if (!m || !m.scene || !m.nodeRefFromName) return false;
   if (window.__latency) return true;
   const notes = window.__latency = [];
+  window.__renders = 0;
   let last = null;
   const scene = m.scene, previous = scene.onAfterRender;
   scene.onAfterRender = function (...args) {{
+    window.__renders += 1;
     const node = m.nodeRefFromName[{json.dumps(MARKER)}];
     if (node) {{
       const code = Math.round((node.position.z - {MARKER_BASE_Z}) / {MARKER_STEP_M});
@@ -162,6 +164,10 @@ class Browser:
                 best = (rtt, page - 1e3 * 0.5 * (t0 + t1))
         return best[1], 0.5 * best[0]
 
+    def renders(self) -> int:
+        """Renders of the scene since `hook`."""
+        return int(self.evaluate("window.__renders || 0"))
+
     def notes(self) -> list:
         """[code, drawn, next frame] [ms, page clock] per marker code the page drew."""
         return json.loads(self.evaluate("JSON.stringify(window.__latency || [])"))
@@ -174,7 +180,8 @@ class Browser:
             self.proc.wait(10)
 
 
-def latency_summary(view: MarkedView, notes: list, offset_ms: float, uncertainty_ms: float) -> dict:
+def latency_summary(view: MarkedView, notes: list, offset_ms: float, uncertainty_ms: float,
+                    renders_per_s: float | None = None) -> dict:
     """Median / p95 [ms] of frame arrival -> drawn (and -> the next animation frame), and the parts of it."""
     drawn, next_frame, to_tick, to_queue, to_page = [], [], [], [], []
     for code, t_drawn, t_next in notes:
@@ -199,5 +206,5 @@ def latency_summary(view: MarkedView, notes: list, offset_ms: float, uncertainty
     return {"frame_to_drawn_ms": stats(drawn), "frame_to_next_frame_ms": stats(next_frame),
             "parts_ms": {"frame_to_tick_published": stats(to_tick), "tick_to_update_queued": stats(to_queue),
                          "update_queued_to_drawn": stats(to_page)},
-            "poses_sent": len(view.sent), "poses_drawn": len(drawn),
+            "poses_sent": len(view.sent), "poses_drawn": len(drawn), "page_renders_per_s": renders_per_s,
             "clock_offset_ms": round(offset_ms, 2), "clock_uncertainty_ms": round(uncertainty_ms, 2)}
