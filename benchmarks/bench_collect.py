@@ -39,13 +39,13 @@ from pathlib import Path
 import numpy as np
 
 from t2r_toolkit.collect import STAGES, CollectOptions, Collector
-from t2r_toolkit.retarget.remote import RemoteRetargeter
 from t2r_toolkit.collect.view import CollectView
 from t2r_toolkit.plugins import get_plugins
+from t2r_toolkit.retarget.remote import RemoteRetargeter
 from t2r_toolkit.viewer import serve
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from page_latency import Browser, MarkedView, latency_summary  # noqa: E402
+from page_latency import Browser, MarkedView, latency_summary
 
 CHROMIUM = Path("/usr/bin/chromium")
 GOALS = {"leap": {"rate_hz": 90.0, "compute_p95_ms": 10.0}, "three": {"rate_hz": 60.0, "compute_p95_ms": 15.0}}
@@ -271,7 +271,7 @@ def _render(collector, views, client, path: Path, at: float, info: dict) -> None
 def summarise(runs: list[dict], rate: float) -> dict:
     """Per configuration (``leap``, ``leap+viewer``, ...): the medians over its runs, against `GOALS`."""
     summary = {}
-    for name in GOALS:
+    for name, goals in GOALS.items():
         for viewer in (False, True):
             mine = [r for r in runs if r["config"] == name and r["viewer"] == viewer]
             if not mine:
@@ -281,7 +281,7 @@ def summarise(runs: list[dict], rate: float) -> dict:
                 ("compute_cpu_p95_ms", lambda r: r["latency_ms"]["compute_cpu"]["p95"]),
                 ("load_average", lambda r: r["load_average_before"]))}
             med["runs"] = len(mine)
-            goal = {**GOALS[name], "rate_hz": min(GOALS[name]["rate_hz"], rate)}
+            goal = {**goals, "rate_hz": min(goals["rate_hz"], rate)}
             med["goals"] = {**goal, "rate_met": med["rate_hz"] >= 0.995 * goal["rate_hz"],
                             "compute_p95_met": med["compute_p95_ms"] <= goal["compute_p95_ms"]}
             lat = [r["latency"]["frame_to_drawn_ms"] for r in mine if r.get("latency")]
