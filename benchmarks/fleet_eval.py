@@ -3,32 +3,43 @@ teacher's held-out (checkpoint selection) and test demonstrations; pooled per te
 
     python benchmarks/fleet_eval.py [runs/leap_four_tasks] [--out benchmarks/results/leap_four_tasks/fleet_eval.json]
 """
+
+from __future__ import annotations
+
 import argparse
 import json
 from pathlib import Path
 
-from t2r_toolkit.eval.evaluate import evaluate_demo, summary_rows
+from teacher_repro import score  # the reproduction's scoring: pooled preference, object error, completion
+
+from t2r_toolkit.jsonio import write_json
 from t2r_toolkit.plugins import get_plugins
 
-ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-ap.add_argument("root", type=Path, nargs="?", default=Path("runs/leap_four_tasks"), help="the fleet's output folder")
-ap.add_argument("--out", type=Path, default=Path("benchmarks/results/leap_four_tasks/fleet_eval.json"))
-args = ap.parse_args()
-root = args.root
-doc = json.loads((root / "teachers.json").read_text())
-spec = get_plugins().hands.get("leap")
-out = {}
-for t in doc["teachers"]:
-    run = root / t["run"]
-    for split in ("held_out", "test"):
-        files = [root / (e["path"] if isinstance(e, dict) else e) for e in t[split]]
-        for name, r in (("teacher", f"teacher:{run}"), ("kinematic", "kinematic"),
-                        ("kinematic:contact", "kinematic:contact")):
-            rows = summary_rows([evaluate_demo(f, spec, retargeter=r, mode="free") for f in files])
-            p = rows[-1]
-            out.setdefault(t["name"], {}).setdefault(split, {})[name] = {
-                "object_error_pct": p["object_error_pct"], "f1_pct": p["preference"]["f1_pct"],
-                "completion_pct": p["completion_pct"]}
-            print(t["name"], split, name, json.dumps(out[t["name"]][split][name]), flush=True)
-args.out.parent.mkdir(parents=True, exist_ok=True)
-args.out.write_text(json.dumps(out, indent=1) + "\n")
+RETARGETERS = (("teacher", "teacher:{run}"), ("kinematic", "kinematic"), ("kinematic:contact", "kinematic:contact"))
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("root", type=Path, nargs="?", default=Path("runs/leap_four_tasks"),
+                    help="the fleet's output folder (its teachers.json)")
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/leap_four_tasks/fleet_eval.json"))
+    args = ap.parse_args(argv)
+    doc = json.loads((args.root / "teachers.json").read_text())
+    hands = get_plugins().hands
+    out: dict = {}
+    for t in doc["teachers"]:
+        spec = hands.get(t["hand"])
+        for split in ("held_out", "test"):
+            files = [args.root / (e["path"] if isinstance(e, dict) else e) for e in t[split]]
+            for name, retargeter in RETARGETERS:
+                s = score(files, spec, retargeter.format(run=args.root / t["run"]))
+                row = {"object_error_pct": s["object_error_pct"], "f1_pct": s["preference"]["f1_pct"],
+                       "completion_pct": s["completion_pct"]}
+                out.setdefault(t["name"], {}).setdefault(split, {})[name] = row
+                print(t["name"], split, name, json.dumps(row), flush=True)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_json(args.out, out, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -13,6 +13,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from conftest import LEAP_TOML
 
 from t2r_toolkit.collect.options import DEFAULT_RATE_HZ
 from t2r_toolkit.demo.prepare import prepare
@@ -26,25 +27,36 @@ from t2r_toolkit.sim.objects import scene_builder, task_object_geometry
 from t2r_toolkit.sim.reconstruct import Reconstructor
 from t2r_toolkit.synth.runner import synthesize
 
-from conftest import LEAP_TOML
+
+def tracked_run(hand: str, task: str, seed: int, folder):
+    """The synthetic demonstration ``task``/``seed`` retargeted with the default retargeter and simulated as the live
+    loop does (tracked object, task tracker on): the `Reconstructor`, and an iterator that steps it frame by frame."""
+    demo = prepare(synthesize(task, seed=seed, path=folder / f"{task}_{seed}.mcap").path, DEFAULT_RATE_HZ,
+                   touch=False)
+    build = scene_builder(demo.meta)
+    spec = get_plugins().hands.get(hand)
+    ref = run_retargeter(build_retargeter(DEFAULT_RETARGETER, spec,
+                                          geometry=task_object_geometry(build, demo.meta.object)), demo)
+    rec = Reconstructor(spec, build, mode="tracked")  # as `HandSim` in the live loop: task tracker on
+    t = demo.t - demo.t[0]
+
+    def frames():
+        rec.reset(ref.q[0], ref.q_base[0], demo.object_pose[0])
+        for i in range(len(t)):
+            rec.step(ref.q[i], ref.q_base[i], float(t[i] - t[i - 1]) if i else rec.model.opt.timestep,
+                     demo.object_pose[i])
+            yield i
+
+    return rec, frames()
 
 
 def test_the_quickstart_pick_on_leap_ends_without_a_safety_stop(tmp_path):
-    result = synthesize("pick", seed=0, path=tmp_path / "pick.mcap")  # what synthetic:pick streams
-    demo = prepare(result.path, DEFAULT_RATE_HZ, touch=False)
-    build = scene_builder(demo.meta)
-    spec = get_plugins().hands.get("leap")
-    retargeter = build_retargeter(DEFAULT_RETARGETER, spec, geometry=task_object_geometry(build, demo.meta.object))
-    ref = run_retargeter(retargeter, demo)
-    rec = Reconstructor(spec, build, mode="tracked")  # as `HandSim` in the live loop: task tracker on
+    rec, frames = tracked_run("leap", "pick", 0, tmp_path)  # what synthetic:pick streams
     model, data = rec.model, rec.data
     table = model.geom(rec.instance.table.geom).id
     hand = np.array([model.geom(g).name.startswith("robot/") for g in range(model.ngeom)])
-    t = demo.t - demo.t[0]
-    rec.reset(ref.q[0], ref.q_base[0], demo.object_pose[0])
     deepest = 0.0
-    for i in range(len(t)):
-        rec.step(ref.q[i], ref.q_base[i], float(t[i] - t[i - 1]) if i else model.opt.timestep, demo.object_pose[i])
+    for _ in frames:
         for c in range(data.ncon):
             g1, g2 = data.contact.geom[c]
             if (g1 == table and hand[g2]) or (g2 == table and hand[g1]):
@@ -72,22 +84,14 @@ def test_allegro_synthetic_episodes_end_without_a_joint_limit_stop(tmp_path, tas
     """These three ended in safety stops on Allegro: a finger pressing the held object was pushed 0.05-0.10 rad past
     its range by the contact (MuJoCo's default soft limit on a 20-40 g link). With the hand joints' hard limits
     (`LIMIT_SOLREF`) they run to the end inside the task's 0.05 rad tolerance."""
-    demo = prepare(synthesize(task, seed=seed, path=tmp_path / f"{task}.mcap").path, DEFAULT_RATE_HZ, touch=False)
-    build = scene_builder(demo.meta)
-    spec = get_plugins().hands.get("allegro")
-    ref = run_retargeter(build_retargeter(DEFAULT_RETARGETER, spec,
-                                          geometry=task_object_geometry(build, demo.meta.object)), demo)
-    rec = Reconstructor(spec, build, mode="tracked")
-    model, data = rec.model, rec.data
-    joints = [model.joint(f"robot/{name}") for name in spec.joints]
+    rec, frames = tracked_run("allegro", task, seed, tmp_path)
+    model = rec.model
+    joints = [model.joint(f"robot/{name}") for name in get_plugins().hands.get("allegro").joints]
     lo, hi = np.array([model.jnt_range[j.id] for j in joints]).T
     adr = np.array([j.qposadr[0] for j in joints])
-    t = demo.t - demo.t[0]
-    rec.reset(ref.q[0], ref.q_base[0], demo.object_pose[0])
     excess = 0.0
-    for i in range(len(t)):
-        rec.step(ref.q[i], ref.q_base[i], float(t[i] - t[i - 1]) if i else model.opt.timestep, demo.object_pose[i])
-        q = data.qpos[adr]
+    for _ in frames:
+        q = rec.data.qpos[adr]
         excess = max(excess, float(np.max(np.maximum(lo - q, q - hi))))
     assert rec.tracker.failed() is None, rec.tracker.failed()
     assert excess < 0.05, f"a joint went {excess:.3f} rad past its range"

@@ -273,8 +273,16 @@ LIMIT_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
 stop, and MuJoCo's default limit (0.02 s, impedance 0.9-0.95) lets a contact push a light finger link past it (an
 Allegro finger pressed by the held object went 0.05-0.10 rad past its range, a safety stop; with these 0.03-0.04).
 The time constant is at MuJoCo's stable minimum for the 2 ms step (2 steps); a longer step clamps it there."""
-_DEFAULT_LIMIT = (mujoco.MjSpec().worldbody.add_body().add_joint().solref_limit.tolist(),
-                  mujoco.MjSpec().worldbody.add_body().add_joint().solimp_limit.tolist())
+
+
+def _mujoco_default_limit() -> tuple[list[float], list[float]]:
+    """MuJoCo's own limit softness (solref, solimp), as a joint that sets none has it."""
+    spec = mujoco.MjSpec()  # held while the joint is read: the joint lives in it
+    joint = spec.worldbody.add_body().add_joint()
+    return joint.solref_limit.tolist(), joint.solimp_limit.tolist()
+
+
+_DEFAULT_LIMIT = _mujoco_default_limit()
 
 
 def _hard_joint_limits(spec: HandSpec, mj: mujoco.MjSpec) -> None:
