@@ -4,13 +4,40 @@ that turns the option into ``ray.init``, with one-line errors where no cluster a
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from t2r_toolkit.errors import T2RError
+
+
+def require_ray() -> None:
+    """A one-line error where Ray (the ``ray`` extra) is not installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is None:
+        raise T2RError("--ray needs Ray: pip install 't2r-toolkit[ray]' (or pip install 'ray>=2.40')")
+
+
+def absolute_retargeter(retargeter: str) -> str:
+    """``teacher:RUN``/``student:RUN`` with RUN absolute: a worker's working folder is not the driver's."""
+    kind, _, arg = retargeter.partition(":")
+    if kind in ("teacher", "student") and arg and Path(arg).exists():
+        return f"{kind}:{Path(arg).resolve()}"
+    return retargeter
+
+
+def task_error(exc: BaseException, name: str) -> T2RError:
+    """A failed Ray task's error (its cause, where Ray wrapped it) as one line naming ``name`` (its file)."""
+    cause = getattr(exc, "cause", None) or exc
+    lines = str(cause).strip().splitlines()
+    line = lines[0] if lines else type(cause).__name__
+    return T2RError(line if name in line else f"{name}: {line}")
 
 
 def connect(address: str) -> None:
     """Join a Ray cluster: ``auto`` (the one ``ray start --head`` started on this machine, or ``RAY_ADDRESS``),
     ``local`` (start a Ray instance here, every CPU of this machine) or an address (``HOST:6379``,
     ``ray://HOST:10001``). Nothing to do where this process has joined one already."""
+    require_ray()
     import ray
 
     if ray.is_initialized():

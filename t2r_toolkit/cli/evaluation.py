@@ -17,12 +17,9 @@ def _fmt(x, digits: int = 1) -> str:
 
 
 def _on_ray(demos, spec, replay, address: str, options: dict, say):
-    import importlib.util
+    from t2r_toolkit.cluster import require_ray
 
-    from t2r_toolkit.errors import T2RError
-
-    if importlib.util.find_spec("ray") is None:
-        raise T2RError("--ray needs Ray: pip install 't2r-toolkit[ray]' (or pip install 'ray>=2.40')")
+    require_ray()  # before the Ray-using module imports it
     from t2r_toolkit.eval.parallel import evaluate_demos_ray
 
     return evaluate_demos_ray(demos, spec, replay=replay, address=address,

@@ -48,10 +48,9 @@ def lerobot(
     if mode not in ("tracked", "free"):
         raise T2RError(f"--mode {mode!r}: expected tracked or free")
     if ray is not None:
-        import importlib.util
+        from t2r_toolkit.cluster import require_ray
 
-        if importlib.util.find_spec("ray") is None:
-            raise T2RError("--ray needs Ray: pip install 't2r-toolkit[ray]' (or pip install 'ray>=2.40')")
+        require_ray()  # before any demonstration is read
     spec = get_plugins().hands.get(hand)
     options = ExportOptions(retargeter=retargeter, fps=fps, video=video, width=width, mode=mode, append=append,
                             processor=processor)

@@ -126,10 +126,9 @@ def _fleet(fleet_path: Path, given: dict[str, object], ray: str | None, retries:
 
 
 def _fleet_on_ray(fleet, address: str, retries: int):
-    import importlib.util
+    from t2r_toolkit.cluster import require_ray
 
-    if importlib.util.find_spec("ray") is None:
-        raise T2RError("--ray needs Ray: pip install 't2r-toolkit[ray]' (or pip install 'ray>=2.40')")
+    require_ray()
     from t2r_toolkit.teacher.fleet_ray import train_fleet_ray
 
     outcome = train_fleet_ray(fleet, address=address, max_retries=retries, say=lambda text: typer.echo(text, err=True))

@@ -14,8 +14,7 @@ import logging
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from t2r_toolkit.cluster import connect
-from t2r_toolkit.errors import T2RError
+from t2r_toolkit.cluster import absolute_retargeter, connect, task_error
 from t2r_toolkit.eval.evaluate import DemoEvaluation, evaluate_demo
 from t2r_toolkit.hands.spec import HandSpec
 
@@ -33,14 +32,6 @@ def _task(demo: Path, replay: Path | None, spec: HandSpec, options: dict) -> Dem
     return evaluate_demo(source, spec, **options)
 
 
-def _absolute(retargeter: str) -> str:
-    """``teacher:RUN``/``student:RUN`` with RUN absolute: a worker's working folder is not the driver's."""
-    kind, _, arg = retargeter.partition(":")
-    if kind in ("teacher", "student") and arg and Path(arg).exists():
-        return f"{kind}:{Path(arg).resolve()}"
-    return retargeter
-
-
 def evaluate_demos_ray(demos: Sequence[Path], spec: HandSpec, *, replay: Sequence[Path] | None = None,
                        address: str = "auto", max_retries: int = 2, say: Callable[[str], None] = logger.info,
                        **options) -> list[DemoEvaluation]:
@@ -51,7 +42,7 @@ def evaluate_demos_ray(demos: Sequence[Path], spec: HandSpec, *, replay: Sequenc
 
     connect(address)
     if "retargeter" in options:
-        options = {**options, "retargeter": _absolute(options["retargeter"])}
+        options = {**options, "retargeter": absolute_retargeter(options["retargeter"])}
     remote = ray.remote(_task).options(num_cpus=1, max_retries=max_retries, retry_exceptions=False)
     replays = list(replay) if replay else [None] * len(demos)
     refs = [remote.remote(Path(d).resolve(), None if r is None else Path(r).resolve(), spec, options)
@@ -66,10 +57,7 @@ def evaluate_demos_ray(demos: Sequence[Path], spec: HandSpec, *, replay: Sequenc
             try:
                 results[i] = ray.get(ready[0])
             except Exception as exc:  # noqa: BLE001 - the evaluation's error, or a worker that died every try
-                cause = getattr(exc, "cause", None) or exc
-                lines = str(cause).strip().splitlines()
-                line, name = lines[0] if lines else type(cause).__name__, Path(demos[i]).name
-                raise T2RError(line if name in line else f"{name}: {line}") from None
+                raise task_error(exc, Path(demos[i]).name) from None
             done = sum(r is not None for r in results)
             say(f"[{done}/{len(refs)}] {Path(demos[i]).name}: {results[i].frames} frames evaluated")
     finally:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from t2r_toolkit.cluster import connect
+from t2r_toolkit.cluster import absolute_retargeter, connect, task_error
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.export.episode import RobotEpisode
 from t2r_toolkit.export.produce import make_episode, plan_demo
@@ -56,14 +56,6 @@ def _task(path: Path, spec: HandSpec, options: ExportOptions) -> ProducedEpisode
     return ProducedEpisode(item.features, episode, videos, info)
 
 
-def _absolute(retargeter: str) -> str:
-    """``teacher:RUN``/``student:RUN`` with RUN absolute: a worker's working folder is not the driver's."""
-    kind, _, arg = retargeter.partition(":")
-    if kind in ("teacher", "student") and arg and Path(arg).exists():
-        return f"{kind}:{Path(arg).resolve()}"
-    return retargeter
-
-
 def episodes_on_ray(paths: Sequence[Path], spec: HandSpec, options: ExportOptions, *, address: str = "auto",
                     max_retries: int = 2, say: Callable[[str], None] = logger.info) -> Iterator[ProducedEpisode]:
     """Every file of ``paths`` submitted at once as a Ray task; their episodes yielded in the order of ``paths``
@@ -72,7 +64,7 @@ def episodes_on_ray(paths: Sequence[Path], spec: HandSpec, options: ExportOption
     import ray
 
     connect(address)
-    options = options.model_copy(update={"retargeter": _absolute(options.retargeter)})
+    options = options.model_copy(update={"retargeter": absolute_retargeter(options.retargeter)})
     remote = ray.remote(_task).options(num_cpus=1, max_retries=max_retries, retry_exceptions=False)
     refs = [remote.remote(Path(p).resolve(), spec, options) for p in paths]
     index = {ref: i for i, ref in enumerate(refs)}
@@ -93,9 +85,7 @@ def episodes_on_ray(paths: Sequence[Path], spec: HandSpec, options: ExportOption
             if isinstance(result, T2RError):
                 raise result
             if isinstance(result, BaseException):
-                lines = str(result).strip().splitlines()
-                line, name = lines[0] if lines else type(result).__name__, Path(paths[i]).name
-                raise T2RError(line if name in line else f"{name}: {line}") from None
+                raise task_error(result, Path(paths[i]).name) from None
             yield result
     finally:
         for ref in pending:  # an error, Ctrl-C or a closed iterator: the rest is not wanted

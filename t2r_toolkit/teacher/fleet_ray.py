@@ -141,7 +141,7 @@ def train_fleet_ray(fleet: Fleet, *, address: str = "auto", max_retries: int = 2
             say(f"[{index + 1}/{total}] {run.label}: finished, checkpoint {e['checkpoint']} (iteration "
                 f"{e['iteration']}, {e['selection']['metric']} {e['selection']['value']:.3f}); "
                 f"{len(entries)}/{total} runs done")
-    except KeyboardInterrupt:  # stop the tasks; their run folders keep their last checkpoints
+    except BaseException:  # Ctrl-C or any error here: stop the tasks; their run folders keep their last checkpoints
         for ref in pending:
             ray.cancel(ref, force=True)
         raise
