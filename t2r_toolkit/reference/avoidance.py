@@ -26,15 +26,15 @@ MAX_FINGERS = 28
 
 def avoidance_limit(model: mujoco.MjModel, groups: CollisionGroups, opt: RetargetOptions, q_rest: np.ndarray, *,
                     object_geoms: list[int], fixture_geoms: list[int], name: str
-                    ) -> tuple[ContactAvoidanceLimit | None, set[tuple[int, int]]]:
-    """Set the contact bits, margins and friction of the IK ``model`` (in place) and build its avoidance limit, with
-    the geom pairs that touch at ``q_rest`` (ignored); None without any pair to avoid. The object keeps
+                    ) -> ContactAvoidanceLimit | None:
+    """Set the contact bits, margins and friction of the IK ``model`` (in place) and build its avoidance limit, which
+    ignores the geom pairs that touch at ``q_rest``; None without any pair to avoid. The object keeps
     ``object_min_distance_m`` (with contact targets, pushed back out to it: the tracked object moves between
     frames); the fixtures' clearance is in their grown geoms (`t2r_toolkit.reference.fixtures`)."""
     if not opt.collision and not object_geoms and not fixture_geoms:
         model.geom_contype[:] = 0
         model.geom_conaffinity[:] = 0
-        return None, set()
+        return None
     fingers = list(groups.fingers.values())
     if len(fingers) > MAX_FINGERS:
         raise T2RError(f"{name}: collision avoidance supports up to {MAX_FINGERS} fingers, the hand has {len(fingers)}")
@@ -76,7 +76,7 @@ def avoidance_limit(model: mujoco.MjModel, groups: CollisionGroups, opt: Retarge
     push[object_geoms] = opt.contact_targets
     limit = ContactAvoidanceLimit(model, gain=opt.collision_gain, detection=opt.collision_detection_m,
                                   min_distance=min_distance, ignore=ignore, push=push)
-    return limit, ignore
+    return limit
 
 
 def link_geoms(model: mujoco.MjModel, body: int) -> np.ndarray:

@@ -133,9 +133,9 @@ class KinematicReference(LevenbergMarquardt):
             self.surface = ObjectSurface(obstacle)
         self.human_index = np.array([kp.human for kp in spec.keypoints])
         self._rows_of_human = {int(h): r for r, h in enumerate(self.human_index)}
+        """human keypoint index -> row of the targets (the pinch projection looks rows up by keypoint)."""
         self._pinch_tips = [h for h in FINGER_TIPS if h in self._rows_of_human]
         """MANO indices of the fingertips the pinch projection may close onto the thumb."""
-        """human keypoint index -> row of the targets (the pinch projection looks rows up by keypoint)."""
         self.frames = self._frames()
         self.configuration = mink.Configuration(model)
         data = self.configuration.data
@@ -296,14 +296,8 @@ class KinematicReference(LevenbergMarquardt):
     def _collision_limit(self) -> ContactAvoidanceLimit | None:
         object_geoms, fixture_geoms = self._mocap_geoms(self.object_mocap), self._mocap_geoms(self.fixture_mocap)
         self._object_geoms = np.array(object_geoms, int)
-        self._scene_geom = np.zeros(self.model.ngeom, bool)
-        """The object's and the fixtures' geoms (not the hand's)."""
-        self._scene_geom[object_geoms + fixture_geoms] = True
-        limit, self.ignored_pairs = avoidance_limit(self.model, self.groups, self.options, self.q_rest,
-                                                    object_geoms=object_geoms, fixture_geoms=fixture_geoms,
-                                                    name=self.spec.file.name)
-        """Geom pairs that touch in the rest pose (the model's design): not avoided."""
-        return limit
+        return avoidance_limit(self.model, self.groups, self.options, self.q_rest, object_geoms=object_geoms,
+                               fixture_geoms=fixture_geoms, name=self.spec.file.name)
 
     # -- state --
     def reset(self, q: np.ndarray | None = None) -> None:

@@ -96,7 +96,6 @@ class ContactAvoidanceLimit(mink.Limit):
         self.push = np.zeros(model.ngeom, bool) if push is None else np.asarray(push, bool)
         """(ngeom,): a pair with one of these geoms is pushed out to its minimum distance, not only out of contact."""
         self._any_push = bool(self.push.any())
-        self.ignore_keys = np.array(sorted(a * model.ngeom + b for a, b in ignore), int)
         self._ignored = np.zeros((model.ngeom, model.ngeom), bool)
         """ignored[a, b]: the pair is ignored (both orders; a table lookup, np.isin costs ~20 us a call)."""
         for a, b in ignore:
@@ -104,16 +103,12 @@ class ContactAvoidanceLimit(mink.Limit):
         self._rest_ignored = self._ignored.copy()
         self.version = 0
         """Counts the changes of the pairs let through (rows found before a change are stale)."""
-        self._filtering = bool(len(self.ignore_keys))
-        self.last_rows = 0
-        self.last_dist = np.zeros(0)
+        self._filtering = bool(len(ignore))
         self._none = (np.zeros((0, 2), int), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
         self._no_rows = (np.zeros((0, model.nv)), np.zeros(0), np.zeros(0))
         self._dmin = float(self.min_distance[0]) if np.all(self.min_distance == self.min_distance[0]) else None
         self._native = bool(np.all(model.geom_condim[model.geom_contype > 0] == 1)) and not mujoco.mj_isSparse(model)
         """Rows from mj_makeConstraint (the IK model's contacts are frictionless and its Jacobians dense)."""
-        self.penetrating = False
-        """Whether the last call found a penetrating pair (its row pushes the pair apart)."""
         # chain[b, v]: dof v moves body b (the dofs of b and its ancestors)
         self._chain = np.zeros((model.nbody, model.nv), bool)
         for b in range(1, model.nbody):
@@ -191,12 +186,8 @@ class ContactAvoidanceLimit(mink.Limit):
         else:
             geoms, dist, mid, normal = self.contacts(data)
             J = self.rows(data, geoms, dist, mid, normal) if len(dist) else None
-        self.last_rows = len(dist)
-        self.last_dist = dist
         if not len(dist):
-            self.penetrating = False
             return self._no_rows
-        self.penetrating = bool(dist.min() < 0)
         G = -J
         dmin = self._dmin if self._dmin is not None else \
             np.maximum(self.min_distance[geoms[:, 0]], self.min_distance[geoms[:, 1]])

@@ -230,8 +230,7 @@ class LevenbergMarquardt:
             at += data.mocap_pos.tobytes() + data.mocap_quat.tobytes()
         if self._rows_at is None or self._rows_at[0] != at:
             self._rows_at = (at, self.collision.rows_now(data))
-        self.collision_rows = len(self._rows_at[1][2])
-        """Rows of the last collision query."""
+        self.collision_rows = len(self._rows_at[1][2])  # rows of the last collision query
         return self._rows_at[1]
 
     def _couple(self, qpos: np.ndarray) -> None:

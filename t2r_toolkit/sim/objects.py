@@ -51,7 +51,10 @@ def _scene_parts(build: Callable) -> tuple[mujoco.MjSpec, mujoco.MjSpec | None]:
     mujoco.mj_kinematics(model, data)
     obj = object_spec(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, instance.object_body))
     geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name) for name in instance.fixture_geoms]
-    geoms = [g for g in geoms if g >= 0 and is_collision_geom(model, g)]
+    unknown = [name for name, g in zip(instance.fixture_geoms, geoms) if g < 0]
+    if unknown:  # a silently dropped fixture would turn off the hand's clearance from it
+        raise T2RError(f"task scene: fixture geom(s) {', '.join(map(repr, unknown))} are not in the scene")
+    geoms = [g for g in geoms if is_collision_geom(model, g)]
     if not geoms:
         return obj, None
     fixtures = mujoco.MjSpec()

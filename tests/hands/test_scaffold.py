@@ -165,7 +165,9 @@ def test_the_model_tells_fingers_thumb_and_tips(scaffolded, name):
     assert any(note.startswith("thumb:") and "(sure" in note for note in result.notes)
     regions = raw["tactile_regions"]
     assert {r["human"] for r in regions.values()} >= {f"T{i}" for i in range(1, len(fingers) + 1)} | {"P1", "P4"}
-    assert "scale" in raw["retarget"] and raw["base"]["mount"]["pos"] != [0.0, 0.0, 0.0]
+    # the derived scale: robot / human finger length, never below 1 (a smaller hand moves its wrist back instead)
+    assert 1.0 <= raw["retarget"]["scale"] < 3.0, raw["retarget"]["scale"]
+    assert raw["base"]["mount"]["pos"] != [0.0, 0.0, 0.0]
 
 
 def test_mimic_joints_follow_their_leader_in_simulation(scaffolded):
