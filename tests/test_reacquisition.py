@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import time
 
+import mujoco
 import numpy as np
 
 from t2r_toolkit.geometry import pose_to_matrix, quat_angle
@@ -141,3 +142,32 @@ def test_a_fast_cold_start_costs_a_few_warm_frames():
     assert len(cold) == 8
     assert np.median(cold) < COLD_START_MS, (np.round(cold, 1), np.median(warm))
     assert np.median(cold) < 12 * np.median(warm), (np.round(cold, 1), np.median(warm))
+
+
+def test_a_fast_cold_start_that_would_penetrate_is_solved_by_the_search(monkeypatch):
+    """Where the table's seed puts fingers into each other and the fast solve leaves them penetrating (frame 300 of
+    the human hand's random motion 1: LEAP's fingers 5.6 mm deep), the default cold start solves the frame again
+    with the search from the same start: the output is the search's, not penetrating."""
+    from t2r_toolkit.hands.model import build_hand
+    from t2r_toolkit.plugins import get_plugins
+    from t2r_toolkit.reference import solver
+    from t2r_toolkit.reference.collision import collision_groups, penetration_depths
+    from t2r_toolkit.synth.human.hand import random_motion
+
+    keypoints = random_motion(1, 301)[300]
+    frame = HandMotionFrame(t_device=10.0, t_host=10.0, wrist=np.array([0, 0, 0, 1.0, 0, 0, 0]), keypoints=keypoints)
+    searched = []
+    search = solver.LevenbergMarquardt._search_cold_solve
+    monkeypatch.setattr(solver.LevenbergMarquardt, "_search_cold_solve",
+                        lambda self, targets: searched.append(1) or search(self, targets))
+    q = {mode: KinematicRetargeter("leap", RetargetOptions(cold_start=mode)).push(Observation(10.0, frame)).q
+         for mode in ("fast", "search")}
+    assert searched == [1, 1]  # the fast cold start fell back, then the search mode searched
+    assert np.array_equal(q["fast"], q["search"])
+    hand = build_hand(get_plugins().hands.get("leap"))
+    data = mujoco.MjData(hand.model)
+    hand.set_q(data, q["fast"])
+    mujoco.mj_kinematics(hand.model, data)
+    pairs = collision_groups(hand.model, hand.base_body_id).pairs("all")
+    assert penetration_depths(hand.model, data, pairs).max() < solver.COLD_PENETRATION_M
+

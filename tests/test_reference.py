@@ -25,8 +25,9 @@ from t2r_toolkit.retarget.offline import retarget_demo, retarget_keypoints
 from t2r_toolkit.types import HandMotionFrame
 
 HANDS = get_plugins().hands.names()
-EXACT = {"scale": 1.0, "pinch": False, "collision": False, "lowpass_cutoff_hz": 0.0}
-"""Options under which robot-made targets are exactly reachable."""
+EXACT = {"scale": 1.0, "pinch": False, "collision": False, "lowpass_cutoff_hz": 0.0, "cold_start": "search"}
+"""Options under which robot-made targets are exactly reachable (and reached from a cold start: the search; the
+default fast cold start can leave a finger on another branch of reachable targets, docs/retargeting.md)."""
 
 # -- a small human hand skeleton (MANO order, operator frame: x out of the palm, y to the thumb, z to the middle MCP)
 MCP = {"index": (0.0, 0.022, 0.089), "middle": (0.0, 0.0, 0.092), "ring": (0.0, -0.0205, 0.087),

@@ -42,6 +42,10 @@ FIX_STEP_FRACTION = 0.2
 """Step bound of the iterations that push a penetrating pair out, as a fraction of ``max_step``."""
 COLD_PENETRATION_M = 5e-4
 """A cold-start seed penetrating deeper than this [m] is not used (see `SeedTable.seed`)."""
+SEARCH_BAND_M = (2.5e-4, 3e-3)
+"""[m] a finger still this far from its targets (weighted RMS) after a fast cold start's retries is most likely
+on a wrong branch of reachable targets (random reachable LEAP poses: up to 2.7 mm): the search solves the frame.
+Fingers that cannot reach (human inputs at LEAP's scale: 3-4.4 mm and more) keep the fast result."""
 
 
 class LevenbergMarquardt:
@@ -335,10 +339,26 @@ class LevenbergMarquardt:
                                self.keypoint_positions(), penetrating if self.collision is not None else None)
 
     def _fast_cold_solve(self, targets: np.ndarray) -> int:
-        """A fast cold start: each finger from its nearest seed of the table (`SeedTable`) or where it is, whichever
-        puts its keypoints closer to ``targets``, avoiding seeds that penetrate deeper than ``COLD_PENETRATION_M``;
-        then up to ``FAST_ITERATIONS``. A finger that ends just short of its targets (``RETRY_BAND_M``: another
-        branch of its IK may reach them) is tried from seeds on other branches."""
+        """A fast cold start (`_table_cold_solve`); where it leaves fingers penetrating deeper than
+        ``COLD_PENETRATION_M`` (fingers seeded into each other, backed off and tunnelling on the way back: 3 of 73
+        cold starts on LEAP's human inputs) the search (`_search_cold_solve`) solves the frame again from the same
+        start, so a cold start never outputs a penetrating hand."""
+        data = self.configuration.data
+        start = data.qpos.copy()
+        done = self._table_cold_solve(targets)
+        errors = self._finger_errors(targets)
+        short = bool(np.any((errors > SEARCH_BAND_M[0]) & (errors < SEARCH_BAND_M[1])))
+        if not short and (self.collision is None or self._penetration() <= COLD_PENETRATION_M):
+            return done
+        data.qpos[:] = start
+        self.configuration.update()
+        return done + self._search_cold_solve(targets)
+
+    def _table_cold_solve(self, targets: np.ndarray) -> int:
+        """Each finger from its nearest seed of the table (`SeedTable`) or where it is, whichever puts its keypoints
+        closer to ``targets``, avoiding seeds that penetrate deeper than ``COLD_PENETRATION_M``; then up to
+        ``FAST_ITERATIONS``. A finger that ends just short of its targets (``RETRY_BAND_M``: another branch of its
+        IK may reach them) is tried from seeds on other branches."""
         data = self.configuration.data
         T_base = body_matrix(data, self.hand.base_body_id)
         data.qpos[:] = self._seeded(targets)
