@@ -1,6 +1,6 @@
-"""``--allow-outside`` on ``t2r retarget``, ``t2r eval`` and ``t2r collect``, as on ``t2r hands check``: a hand file
-given by path whose model lies outside its own folder is refused (one line naming the file, the field and the flag,
-exit code 2) unless the flag is given; with it the command runs on that hand.
+"""``--allow-outside`` on ``t2r retarget``, ``t2r eval``, ``t2r collect`` and ``t2r export``, as on ``t2r hands
+check``: a hand file given by path whose model lies outside its own folder is refused (one line naming the file,
+the field and the flag, exit code 2) unless the flag is given; with it the command runs on that hand.
 
 The hand file is a copy of LEAP's in ``plugin/`` whose ``model`` is ``../leap_right.xml``, the MJCF beside the folder.
 """
@@ -66,3 +66,22 @@ def test_collect_takes_a_hand_file_and_allow_outside(hand, pick, tmp_path):
     assert result.code == 0, result.err
     assert result.out.startswith("episode 1: episode_001.mcap kept, ")
     assert "/robot/leap_right/targets" in read_demo(tmp_path / "episode_001.mcap")
+
+
+def test_export_takes_a_hand_file_and_allow_outside(hand, tmp_path):
+    from t2r_toolkit.synth import synthesize
+
+    demo = tmp_path / "pick.mcap"
+    synthesize("pick", object="cube", seed=1, speed="fast", path=demo)
+    args = ("export", "lerobot", str(demo), "--hand", str(hand), "--retargeter", "kinematic", "--no-video",
+            "--out", str(tmp_path / "ds"))
+    refused(t2r(*args, only_builtins=True))
+    assert not (tmp_path / "ds").exists()
+    result = t2r(*args, "--allow-outside", only_builtins=True)
+    assert result.code == 0, result.err
+    assert (tmp_path / "ds" / "meta" / "info.json").is_file()
+    args = ("export", "foxglove", str(demo), "--hand", str(hand), "--retargeter", "kinematic", "--no-video",
+            "--out", str(tmp_path / "fox"))
+    refused(t2r(*args, only_builtins=True))
+    assert t2r(*args, "--allow-outside", only_builtins=True).code == 0
+    assert list((tmp_path / "fox").glob("*.foxglove.mcap"))

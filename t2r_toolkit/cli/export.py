@@ -9,13 +9,15 @@ from typing import Annotated
 
 import typer
 
+from t2r_toolkit.cli.hands import ALLOW_OUTSIDE_HELP, get_hand_spec
+
 app = typer.Typer(help="Turn demonstrations into robot-ready datasets.", no_args_is_help=True)
 
 
 @app.command("lerobot")
 def lerobot(
     demos: Annotated[list[Path], typer.Argument(help="Demonstration files (.mcap).")],
-    hand: Annotated[str, typer.Option("--hand", help="Hand name or alias (t2r hands list).")],
+    hand: Annotated[str, typer.Option("--hand", help="Hand name or alias (t2r hands list), or a hand file (.toml).")],
     out: Annotated[Path, typer.Option("--out", help="The dataset folder (created; with --append: extended).")],
     retargeter: Annotated[str, typer.Option("--retargeter", help="Any registered retargeter: kinematic, "
                                             "kinematic:contact, teacher:RUN, a plugin's.")] = "kinematic:contact",
@@ -33,6 +35,7 @@ def lerobot(
                                                           "at this address (auto: the running one; local: start "
                                                           "one here); the dataset is written here, in DEMO order. "
                                                           "Needs the ray extra.")] = None,
+    allow_outside: Annotated[bool, typer.Option("--allow-outside", help=ALLOW_OUTSIDE_HELP)] = False,
 ) -> None:
     """Retarget, simulate and render demonstrations as a LeRobot v3.0 dataset: the robot's joints and base pose,
     its tactile forces and contacts, the object pose, the retargeter's targets as actions, rendered robot frames,
@@ -43,7 +46,6 @@ def lerobot(
     from t2r_toolkit.errors import T2RError
     from t2r_toolkit.export.lerobot import ExportOptions, export_lerobot
     from t2r_toolkit.export.render import TryOSMesa
-    from t2r_toolkit.plugins import get_plugins
 
     if mode not in ("tracked", "free"):
         raise T2RError(f"--mode {mode!r}: expected tracked or free")
@@ -51,7 +53,7 @@ def lerobot(
         from t2r_toolkit.cluster import require_ray
 
         require_ray()  # before any demonstration is read
-    spec = get_plugins().hands.get(hand)
+    spec = get_hand_spec(hand, allow_outside=allow_outside)
     options = ExportOptions(retargeter=retargeter, fps=fps, video=video, width=width, mode=mode, append=append,
                             processor=processor)
     console = Console(stderr=True)
@@ -81,24 +83,24 @@ def lerobot(
 @app.command("foxglove")
 def foxglove(
     demos: Annotated[list[Path], typer.Argument(help="Demonstration files (.mcap).")],
-    hand: Annotated[str, typer.Option("--hand", help="Hand name or alias (t2r hands list).")],
+    hand: Annotated[str, typer.Option("--hand", help="Hand name or alias (t2r hands list), or a hand file (.toml).")],
     out: Annotated[Path, typer.Option("--out", help="Folder for the companions (DEMO.foxglove.mcap).")],
     retargeter: Annotated[str, typer.Option("--retargeter", help="Any registered retargeter.")] = "kinematic:contact",
     fps: Annotated[int, typer.Option("--fps", min=1, help="Frames per second [Hz].")] = 30,
     video: Annotated[bool, typer.Option("--video/--no-video", help="Render the robot frames.")] = True,
     width: Annotated[int, typer.Option("--width", min=16, help="Width of the rendered frames [px].")] = 320,
     mode: Annotated[str, typer.Option("--mode", help="tracked or free (as t2r export lerobot).")] = "tracked",
+    allow_outside: Annotated[bool, typer.Option("--allow-outside", help=ALLOW_OUTSIDE_HELP)] = False,
 ) -> None:
     """Write a companion MCAP per demonstration in Foxglove's schemas: frame transforms of the wrist, keypoints and
     object, the simulated robot hand's geoms coloured by contact, the human hand, rendered and recorded images."""
     from t2r_toolkit.errors import T2RError
     from t2r_toolkit.export.foxglove import FoxgloveOptions, export_foxglove
     from t2r_toolkit.export.render import TryOSMesa
-    from t2r_toolkit.plugins import get_plugins
 
     if mode not in ("tracked", "free"):
         raise T2RError(f"--mode {mode!r}: expected tracked or free")
-    spec = get_plugins().hands.get(hand)
+    spec = get_hand_spec(hand, allow_outside=allow_outside)
     options = FoxgloveOptions(retargeter=retargeter, fps=fps, video=video, width=width, mode=mode)
     for demo in demos:  # every file before the first is read
         if not demo.is_file():
