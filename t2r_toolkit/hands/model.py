@@ -20,6 +20,7 @@ import numpy as np
 from t2r_toolkit.errors import ConfigError, ConfigErrors, T2RError
 from t2r_toolkit.hands.mjcf import check_mjcf_files
 from t2r_toolkit.hands.names import resolve_names
+from t2r_toolkit.hands.primitives import GeomFit, capsule_collisions
 from t2r_toolkit.hands.spec import HandSpec
 from t2r_toolkit.hands.urdf import prepare_urdf
 
@@ -42,6 +43,8 @@ class BuildReport:
     dropped_geoms: list[str] = field(default_factory=list)
     mimic_joints: dict[str, str] = field(default_factory=dict)
     """mimic joint -> leader joint (kept as MuJoCo joint equality constraints)."""
+    collision_fits: list[GeomFit] = field(default_factory=list)
+    """With ``collision.geoms = "capsules"``: each fitted geom, its primitive and surface deviation."""
 
 
 def _warn(report: BuildReport, message: str) -> None:
@@ -144,6 +147,8 @@ def hand_mjspec(spec: HandSpec, *, base: BaseMode = "fixed", report: BuildReport
     problems = resolve_names(spec, mj)
     if problems:
         raise problems[0] if len(problems) == 1 else ConfigErrors(problems)
+    if spec.collision.geoms == "capsules":  # before the rest-pose excludes: they depend on the geoms
+        report.collision_fits = capsule_collisions(mj, spec.collision.tolerance)
     if base == "floating":
         _add_floating_base(spec, mj)
     else:

@@ -14,7 +14,7 @@ import numpy as np
 from pydantic import Field, PrivateAttr, field_validator, model_validator
 
 from t2r_toolkit.config import StrictModel, read_toml, unique, validate
-from t2r_toolkit.errors import ConfigError
+from t2r_toolkit.errors import ConfigError, T2RError
 from t2r_toolkit.hands.robot_section import RobotConfig
 
 HUMAN_REGIONS = ("T1", "T2", "T3", "T4", "T5", "P1", "P2", "P3", "P4")
@@ -172,9 +172,34 @@ class Retarget(StrictModel):
     posture_cost: Annotated[float, Field(ge=0, le=1e3, allow_inf_nan=False)] = 1e-3
 
 
+CollisionGeoms = Literal["model", "capsules"]
+COLLISION_GEOMS = ("model", "capsules")
+
+
 class Collision(StrictModel):
     drop_missing_meshes: bool = False
     """Drop collision geoms whose mesh file is missing (with a warning) instead of failing."""
+    geoms: CollisionGeoms = "model"
+    """``model``: the collision geoms as the model file has them; ``capsules``: each box, cylinder, ellipsoid and
+    mesh replaced by its fitted capsule (or sphere) where that keeps its surface within `tolerance`
+    (`t2r_toolkit.hands.primitives`): cheaper contacts, the same region geoms by name."""
+    tolerance: Annotated[float, Field(gt=0, le=0.05, allow_inf_nan=False)] = 0.005
+    """[m] the largest surface deviation of a fitted capsule; a geom that no capsule fits this closely stays."""
+
+
+def check_collision_geoms(geoms: str | None) -> None:
+    """A `T2RError` naming ``--collision`` unless ``geoms`` is None or one of `COLLISION_GEOMS`."""
+    if geoms not in (None, *COLLISION_GEOMS):
+        raise T2RError(f"--collision {geoms!r}: expected {' or '.join(COLLISION_GEOMS)}")
+
+
+def with_collision(spec: HandSpec, geoms: str | None) -> HandSpec:
+    """``spec`` with ``collision.geoms = geoms`` (the CLI's ``--collision``); None keeps the hand file's."""
+    check_collision_geoms(geoms)
+    if geoms is None or geoms == spec.collision.geoms:
+        return spec
+    collision = spec.collision.model_copy(update={"geoms": geoms})
+    return spec.model_copy(update={"collision": collision})  # keeps the file it was read from
 
 
 class HandSpec(StrictModel):
@@ -249,15 +274,17 @@ def load_hand_spec(path: Path | str, *, allow_outside: bool = False) -> HandSpec
     return parse_hand_spec(read_toml(path, "hand file"), path, allow_outside=allow_outside)
 
 
-def find_hand(name_or_path: str, *, allow_outside: bool = False) -> HandSpec:
+def find_hand(name_or_path: str, *, allow_outside: bool = False, collision: str | None = None) -> HandSpec:
     """A registered hand by name or alias, or a hand file by path (a ``.toml`` name, or an existing file): its
-    model and the files it reads inside the file's folder unless ``allow_outside`` (``--allow-outside``)."""
+    model and the files it reads inside the file's folder unless ``allow_outside`` (``--allow-outside``);
+    ``collision`` overrides its ``collision.geoms`` (``--collision``, `with_collision`)."""
+    check_collision_geoms(collision)  # before any file is read
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.is_file():
-        return load_hand_spec(path, allow_outside=allow_outside)
+        return with_collision(load_hand_spec(path, allow_outside=allow_outside), collision)
     from t2r_toolkit.plugins import get_plugins
 
-    return get_plugins().hands.get(name_or_path)
+    return with_collision(get_plugins().hands.get(name_or_path), collision)
 
 
 def parse_hand_spec(raw: dict, path: Path | str, *, allow_outside: bool = False) -> HandSpec:

@@ -8,6 +8,7 @@ import pytest
 
 from t2r_toolkit.hands.check import check_hand
 from t2r_toolkit.hands.model import BASE_JOINTS, build_hand
+from t2r_toolkit.hands.spec import COLLISION_GEOMS, with_collision
 from t2r_toolkit.plugins import get_plugins
 
 HANDS = get_plugins().hands.names()
@@ -27,10 +28,12 @@ def test_every_registered_hand_compiles_and_resolves(name):
     assert sum(len(r.geoms) for r in spec.tactile_regions.values()) == len(sensors)
 
 
+@pytest.mark.parametrize("collision", COLLISION_GEOMS)
 @pytest.mark.parametrize("name", HANDS)
-def test_region_sensor_reads_a_press_on_its_geom_only(name):
-    """A free box dropped onto each region geom in turn is felt by that region and no other."""
-    spec = get_plugins().hands.get(name)
+def test_region_sensor_reads_a_press_on_its_geom_only(name, collision):
+    """A free box dropped onto each region geom in turn is felt by that region and no other, with the model's
+    collision geoms and with fitted capsules (`t2r_toolkit.hands.primitives`)."""
+    spec = with_collision(get_plugins().hands.get(name), collision)
     for k, (region, cfg) in enumerate(spec.tactile_regions.items()):
         forces = _press(spec, cfg.geoms[0])
         assert forces[k] > 0.5, (region, forces)
@@ -109,11 +112,13 @@ def test_position_actuators_track_within_limits():
     assert np.mean(np.abs(q - target) < 0.05) > 0.8
 
 
+@pytest.mark.parametrize("collision", COLLISION_GEOMS)
 @pytest.mark.parametrize("base", ["fixed", "floating"])
 @pytest.mark.parametrize("name", HANDS)
-def test_no_self_contact_at_rest(name, base):
-    """Overlapping palm and finger-base boxes must not collide, whether the hand is welded or floating."""
-    hand = build_hand(get_plugins().hands.get(name), base=base)
+def test_no_self_contact_at_rest(name, base, collision):
+    """Overlapping palm and finger-base boxes (or their capsules) must not collide, whether the hand is welded or
+    floating."""
+    hand = build_hand(with_collision(get_plugins().hands.get(name), collision), base=base)
     data = mujoco.MjData(hand.model)
     hand.set_q(data, hand.clip(np.zeros(hand.dof)))
     mujoco.mj_forward(hand.model, data)
