@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Annotated, Any, TextIO
 
 import typer
 
-from t2r_toolkit.cli.hands import ALLOW_OUTSIDE_HELP
+from t2r_toolkit.cli.hands import ALLOW_OUTSIDE_HELP, COLLISION_HELP
 from t2r_toolkit.cli.output import HANGUP_SIGNALS, emit_json, say, stdout_to_stderr
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.retarget import DEFAULT as DEFAULT_RETARGETER
@@ -38,6 +38,7 @@ def collect(
     hand: Annotated[list[str] | None, typer.Option("--hand", help="Target hand: a registered name or alias, or a "
                                                    "hand file (.toml); repeat for several side by side.")] = None,
     allow_outside: Annotated[bool, typer.Option("--allow-outside", help=ALLOW_OUTSIDE_HELP)] = False,
+    collision: Annotated[str | None, typer.Option("--collision", help=COLLISION_HELP)] = None,
     source: Annotated[list[str] | None, typer.Option(
         "--source", help="Sensor driver URI (repeat to fuse several); default synthetic:pick (the simulated "
                          "demonstrator).")] = None,
@@ -78,9 +79,11 @@ def collect(
         from t2r_toolkit.hands.spec import find_hand
         from t2r_toolkit.retarget import default_for
 
-        defaults = {default_for(find_hand(h, allow_outside=allow_outside)) for h in hand or ("leap",)}
+        defaults = {default_for(find_hand(h, allow_outside=allow_outside, collision=collision))
+                    for h in hand or ("leap",)}
         retargeter = defaults.pop() if len(defaults) == 1 else DEFAULT_RETARGETER  # one retargeter for all hands
-    options = CollectOptions(hands=tuple(hand or ("leap",)), allow_outside=allow_outside, retargeter=retargeter,
+    options = CollectOptions(hands=tuple(hand or ("leap",)), allow_outside=allow_outside, collision=collision,
+                             retargeter=retargeter,
                              task=task, object=object_name,
                              seed=seed, layout=layout, out=out,
                              episodes=episodes if episodes is not None else (1 if no_viewer else None),

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from t2r_toolkit.cli.hands import ALLOW_OUTSIDE_HELP, get_hand_spec
+from t2r_toolkit.cli.hands import ALLOW_OUTSIDE_HELP, COLLISION_HELP, get_hand_spec
 from t2r_toolkit.cli.output import emit_json, stdout_to_stderr, table
 
 
@@ -41,6 +41,7 @@ def eval_command(
     = "tracked",
     rate: Annotated[float, typer.Option("--rate", min=1.0, help="Evaluation rate [Hz].")] = 30.0,
     threshold: Annotated[float, typer.Option("--threshold", min=0.0, help="Region contact threshold [N].")] = 0.5,
+    collision: Annotated[str | None, typer.Option("--collision", help=COLLISION_HELP)] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
     out: Annotated[Path | None, typer.Option("--out", help="Folder for metrics.json (and plots).")] = None,
     plot: Annotated[bool, typer.Option("--plot", help="Write a contact-timeline PNG per demonstration.")] = False,
@@ -62,7 +63,7 @@ def eval_command(
         raise T2RError(f"--mode {mode!r}: expected tracked or free")
     if plot and out is None:
         raise T2RError("--plot needs --out DIR to write the PNGs into")
-    spec = get_hand_spec(hand, allow_outside=allow_outside)
+    spec = get_hand_spec(hand, allow_outside=allow_outside, collision=collision)
     if retargeter is None:
         from t2r_toolkit.retarget import default_for
 

@@ -20,11 +20,17 @@ app = typer.Typer(help="Robot hands: list, show, check, and scaffold a new hand 
 ALLOW_OUTSIDE_HELP = "Let a hand file given by path read a model (and meshes, includes) outside its own folder."
 
 
-def get_hand_spec(name_or_path: str, *, allow_outside: bool = False) -> HandSpec:
-    """A registered hand by name or alias, or a hand file by path (`t2r_toolkit.hands.spec.find_hand`)."""
+COLLISION_HELP = ("The hand's collision geoms: model (as its model file has them) or capsules (each box, cylinder "
+                  "and mesh as its fitted capsule, within the hand file's collision.tolerance); default: the hand "
+                  "file's collision.geoms.")
+
+
+def get_hand_spec(name_or_path: str, *, allow_outside: bool = False, collision: str | None = None) -> HandSpec:
+    """A registered hand by name or alias, or a hand file by path (`t2r_toolkit.hands.spec.find_hand`), with
+    ``--collision`` applied."""
     from t2r_toolkit.hands.spec import find_hand
 
-    return find_hand(name_or_path, allow_outside=allow_outside)
+    return find_hand(name_or_path, allow_outside=allow_outside, collision=collision)
 
 
 @app.command("list")

@@ -58,7 +58,7 @@ class Collector(EpisodeControl):
         self.options = opt = options
         self.period = 1.0 / opt.rate_hz
         self.retarget_budget = 0.5 * self.period if opt.retarget_budget_s is None else opt.retarget_budget_s
-        specs = [find_hand(name, allow_outside=opt.allow_outside) for name in opt.hands]
+        specs = [find_hand(name, allow_outside=opt.allow_outside, collision=opt.collision) for name in opt.hands]
         sides = {s.side for s in specs}
         if len(sides) > 1:
             raise T2RError(f"the hands {', '.join(s.name for s in specs)} are of different sides; one person "
@@ -78,8 +78,8 @@ class Collector(EpisodeControl):
                 else None
             processes = opt.retarget_processes if opt.retarget_processes is not None else len(specs) > 1
             if processes:  # started together, then waited for: each imports the toolkit and builds its IK
-                retargeters = [RemoteRetargeter(opt.retargeter, name, geometry=geometry, allow_outside=opt.allow_outside)
-                               for name in opt.hands]
+                retargeters = [RemoteRetargeter(opt.retargeter, name, geometry=geometry, allow_outside=opt.allow_outside,
+                                                collision=opt.collision) for name in opt.hands]
                 try:
                     for r in retargeters:
                         r.wait_ready(60.0)

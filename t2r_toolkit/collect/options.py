@@ -35,6 +35,8 @@ class CollectOptions:
     """Registered hand names or aliases, or hand files (.toml)."""
     allow_outside: bool = False
     """A hand file may read its model (meshes, includes) outside its own folder (``--allow-outside``)."""
+    collision: str | None = None
+    """The hands' collision geoms, ``model`` or ``capsules`` (``--collision``); None: each hand file's own."""
     sources: tuple[str | Driver, ...] = (DEFAULT_SOURCE,)
     """Driver URIs (or opened-or-not `Driver` objects); ``replay:`` sources are restamped to the live clock."""
     retargeter: str = DEFAULT_RETARGETER

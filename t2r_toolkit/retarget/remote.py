@@ -27,15 +27,15 @@ class RemoteRetargeter:
     """
 
     def __init__(self, retargeter: str, hand: str, *, geometry: ObjectGeometry | None = None,
-                 allow_outside: bool = False):
+                 allow_outside: bool = False, collision: str | None = None):
         from t2r_toolkit.hands.spec import find_hand
         from t2r_toolkit.retarget.registry import retargeter_needs
 
-        self.spec = find_hand(hand, allow_outside=allow_outside)
+        self.spec = find_hand(hand, allow_outside=allow_outside, collision=collision)
         self.needs = retargeter_needs(retargeter)
         ctx = multiprocessing.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(target=_serve_retargeter, args=(child, retargeter, hand, geometry, allow_outside),
+        self._process = ctx.Process(target=_serve_retargeter, args=(child, retargeter, hand, geometry, allow_outside, collision),
                                     name=f"t2r retarget {hand}", daemon=True)
         self._process.start()
         child.close()
@@ -77,13 +77,15 @@ class RemoteRetargeter:
         self._conn.close()
 
 
-def _serve_retargeter(conn, name: str, hand: str, geometry: ObjectGeometry | None, allow_outside: bool) -> None:
+def _serve_retargeter(conn, name: str, hand: str, geometry: ObjectGeometry | None, allow_outside: bool,
+                      collision: str | None = None) -> None:
     """The body of a `RemoteRetargeter` process: build the retargeter, then answer observations until told to stop."""
     try:
         from t2r_toolkit.hands.spec import find_hand
         from t2r_toolkit.retarget.registry import build_retargeter
 
-        retargeter = build_retargeter(name, find_hand(hand, allow_outside=allow_outside), geometry=geometry, live=True)
+        spec = find_hand(hand, allow_outside=allow_outside, collision=collision)
+        retargeter = build_retargeter(name, spec, geometry=geometry, live=True)
     except Exception as exc:  # noqa: BLE001 - handed to the parent
         conn.send((False, _picklable(exc)))
         return
