@@ -7,7 +7,11 @@ can never exceed raw_steps_per_s / 17 (raw: the scene stepped from the first fra
 anything, so cheaper steps than the run's); and the share of a run's own time outside ``mj_step`` (each call
 timed).
 
-    python benchmarks/bench_reconstruct.py [--repeats 5] [--out benchmarks/results/reconstruct.json]
+With ``--collision model capsules`` (the default) each hand runs twice, with its model file's collision geoms
+(``hands``) and with fitted capsules (``hands_capsules``, `t2r_toolkit.hands.primitives`), in the same run.
+
+    python benchmarks/bench_reconstruct.py [--repeats 5] [--collision model capsules]
+        [--out benchmarks/results/reconstruct.json]
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ import numpy as np
 
 from t2r_toolkit.demo.metadata import DemoMetadata
 from t2r_toolkit.demo.reader import read_demo
+from t2r_toolkit.hands.spec import COLLISION_GEOMS, with_collision
 from t2r_toolkit.plugins import get_plugins
 from t2r_toolkit.retarget.offline import retarget_keypoints
 from t2r_toolkit.sim.objects import scene_builder
@@ -73,6 +78,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "reconstruct.json")
+    parser.add_argument("--collision", nargs="+", choices=COLLISION_GEOMS, default=list(COLLISION_GEOMS))
     args = parser.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     with tempfile.TemporaryDirectory() as tmp:
@@ -86,8 +92,9 @@ def main() -> None:
                "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
                            "load_avg": os.getloadavg()}, "hands": {}}
     goal = 2000.0
-    for name in [n for n in ("leap_right", "allegro_right") if n in get_plugins().hands]:
-        spec = get_plugins().hands.get(name)
+    for name, geoms in [(n, g) for n in ("leap_right", "allegro_right") if n in get_plugins().hands
+                        for g in args.collision]:
+        spec = with_collision(get_plugins().hands.get(name), geoms)
         ref = retarget_keypoints(spec, demo["/human/keypoints"].data[valid], wrist=demo["/human/wrist"].data[valid],
                                  t=demo["/human/keypoints"].t[valid])
         t = ref.t - ref.t[0]
@@ -95,13 +102,14 @@ def main() -> None:
         row = {}
         for ts in TIMESTEPS:
             rec.model.opt.timestep = ts
-            runs, cpu, contacts = [], [], None
+            runs, cpu, contacts, frame_ms = [], [], None, []
             for _ in range(args.repeats):
                 start, start_cpu = time.perf_counter(), time.thread_time()
                 out = rec.run(t, ref.q, ref.q_base, poses)
                 runs.append(len(t) / (time.perf_counter() - start))
                 cpu.append(len(t) / (time.thread_time() - start_cpu))
                 contacts = out.contact
+                frame_ms += out.compute_ms.tolist()
             share = min(in_step_share(rec, t, ref, poses) for _ in range(3))
             substeps = round(1 / RATE_HZ / ts)
             data = mujoco.MjData(rec.model)
@@ -116,17 +124,19 @@ def main() -> None:
             row[f"{ts * 1000:g}ms"] = {
                 "substeps_per_frame": substeps, "frames_per_s_median": float(np.median(runs)),
                 "frames_per_s_p5": float(np.percentile(runs, 5)), "raw_steps_per_s": raw_steps,
+                "frame_ms_median": float(np.median(frame_ms)), "frame_ms_p95": float(np.percentile(frame_ms, 95)),
                 "cpu_frames_per_s_median": float(np.median(cpu)), "cpu_raw_steps_per_s": raw_cpu,
                 "in_run_step_share": share, "outside_step_share": 1.0 - share,
                 "bound_frames_per_s": raw_steps / substeps, "contact_frames_per_region": contacts.sum(0).tolist()}
         rec.model.opt.timestep = TIMESTEPS[0]
-        results["hands"][name] = row
-        print(f"{name}:")
+        results.setdefault("hands" if geoms == "model" else f"hands_{geoms}", {})[name] = row
+        print(f"{name} ({geoms} collision geoms):")
         for key, r in row.items():
             print(f"  step {key:>5}: {r['frames_per_s_median']:7.0f} frames/s (p5 {r['frames_per_s_p5']:.0f}; "
                   f"{r['cpu_frames_per_s_median']:.0f} by CPU time, raw {r['cpu_raw_steps_per_s']:.0f} steps/s); "
                   f"raw mj_step {r['raw_steps_per_s']:.0f}/s -> bound {r['bound_frames_per_s']:.0f} frames/s at "
-                  f"{r['substeps_per_frame']} substeps; in the run {100 * r['outside_step_share']:.0f} % of the "
+                  f"{r['substeps_per_frame']} substeps; frame p95 {r['frame_ms_p95']:.2f} ms; in the run "
+                  f"{100 * r['outside_step_share']:.0f} % of the "
                   f"time outside mj_step; goal {goal:.0f}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2))

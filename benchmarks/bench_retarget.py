@@ -84,9 +84,10 @@ class Leap:
 class Ours:
     family = "t2r (mink IK)"
 
-    def __init__(self, leap: Leap, scale: float, *, pinch: bool, keypoints: str = "all", name: str = "ours"):
+    def __init__(self, leap: Leap, scale: float, *, pinch: bool, keypoints: str = "all", name: str = "ours",
+                 spec=None):
         self.name = name
-        self.retargeter = KinematicRetargeter(leap.spec, RetargetOptions(wrist="fixed", scale=scale, pinch=pinch,
+        self.retargeter = KinematicRetargeter(spec or leap.spec, RetargetOptions(wrist="fixed", scale=scale, pinch=pinch,
                                                                          keypoints=keypoints, lowpass_cutoff_hz=0.0,
                                                                          jump_m=1.0))
         self.T_op_base = invert(self.retargeter.reference.T_ik_wrist0)  # base (URDF root) -> operator frame
@@ -272,14 +273,25 @@ def run_reachable(leap: Leap, seed: int) -> tuple[dict, list[str]]:
                    "tip_error_mm": stats(v["err"])} for name, v in methods_all.items()}, skipped
 
 
-def run_human(leap: Leap, keypoints: np.ndarray, scale: float, passes: int = 3) -> dict:
+def collision_methods(leap: Leap, scale: float) -> list:
+    """Ours with the hand file's collision geoms and with fitted capsules (`t2r_toolkit.hands.primitives`); the
+    penetration both are scored on is the model's own geoms'."""
+    from t2r_toolkit.hands.spec import with_collision
+
+    return [Ours(leap, scale, pinch=True, name="ours (model geoms)", spec=with_collision(leap.spec, "model")),
+            Ours(leap, scale, pinch=True, name="ours (capsules)", spec=with_collision(leap.spec, "capsules"))]
+
+
+def run_human(leap: Leap, keypoints: np.ndarray, scale: float, passes: int = 3, methods=None) -> dict:
     """Every method over the whole sequence ``passes`` times, fresh each time and the order of the methods rotating
     between passes (one pass is under half a second: a stall of the machine would otherwise shift one method's
     median); times pooled over the passes, errors and penetrations from the first (the passes are identical)."""
-    def methods() -> list:
+    def all_methods() -> list:
         ours = [Ours(leap, scale, pinch=True), Ours(leap, scale, pinch=False, name="ours (no pinch)"),
                 Ours(leap, scale, pinch=True, keypoints="tips", name="ours (tips only)")]
         return [*ours, *peers(leap, scale)[0]]
+
+    methods = methods or all_methods
 
     first: dict = {}
     times: dict[str, list[float]] = {}
@@ -417,9 +429,31 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--frames", type=int, default=600, help="human-like frames per scale")
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "retarget.json")
+    parser.add_argument("--out", type=Path, default=None, help="default: results/retarget.json, with --collision-sets "
+                                                                 "results/retarget_collision.json")
+    parser.add_argument("--collision-sets", action="store_true", help="only ours with the model's collision geoms "
+                        "and with capsules, side by side on the human-like inputs at our scale")
     args = parser.parse_args()
     leap = Leap()
+    if args.collision_sets:
+        out = args.out or Path(__file__).parent / "results" / "retarget_collision.json"
+        keypoints = human_sequence(args.seed, args.frames)
+        result = {"machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+                              "load_average_at_start": list(os.getloadavg())},
+                  "human_our_scale": run_human(leap, keypoints, leap.spec.retarget.scale, passes=5,
+                                               methods=lambda: collision_methods(leap, leap.spec.retarget.scale))}
+        result["ratio_capsules_to_model"] = (result["human_our_scale"]["ours (capsules)"]["ms_per_frame"]["median"]
+                                             / result["human_our_scale"]["ours (model geoms)"]["ms_per_frame"]["median"])
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=2) + "\n")
+        for name, row in result["human_our_scale"].items():
+            print(f"{name}: {row['ms_per_frame']['median']:.3f} ms/frame (p95 {row['ms_per_frame']['p95']:.3f}), "
+                  f"tip error {row['tip_error_mm']['median']:.1f} mm, penetrating frames (model geoms) "
+                  f"{row['finger_finger_penetrating_frames']} finger-finger, {row['finger_palm_penetrating_frames']} "
+                  f"finger-palm")
+        print(f"wrote {out}")
+        return
+    args.out = args.out or Path(__file__).parent / "results" / "retarget.json"
     t0 = time.time()
     reachable, skipped = run_reachable(leap, args.seed)
     keypoints = human_sequence(args.seed, args.frames)
