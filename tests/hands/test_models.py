@@ -125,3 +125,20 @@ def test_no_self_contact_at_rest(name, base, collision):
     pairs = [(hand.model.geom(c.geom1).name, hand.model.geom(c.geom2).name) for c in data.contact[:data.ncon]]
     assert pairs == []
     assert np.all(hand.region_forces(data) == 0)
+
+
+def test_a_fitted_region_geom_still_feels_a_press():
+    """A region on geoms the capsule fit replaces (LEAP's index distal bracket plate, its palm pad 3): the sensors
+    follow the geoms by name, so the press is felt by that region and no other."""
+    spec = get_plugins().hands.get("leap_right")
+    regions = {**spec.tactile_regions,
+               "index_tip": spec.tactile_regions["index_tip"].model_copy(update={"geoms": ["fingertip_0"]})}
+    spec = with_collision(spec.model_copy(update={"tactile_regions": regions}), "capsules")
+    model = build_hand(spec).model
+    for k, region in enumerate(spec.tactile_regions):
+        geom = spec.tactile_regions[region].geoms[0]
+        if geom not in ("fingertip_0", "palm_pad_3"):
+            continue
+        assert model.geom(geom).type[0] == mujoco.mjtGeom.mjGEOM_CAPSULE  # fitted, not the model's box
+        forces = _press(spec, geom)
+        assert forces[k] > 0.5 and np.all(np.delete(forces, k) < 1e-9), (region, forces)

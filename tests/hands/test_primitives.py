@@ -6,14 +6,13 @@ import mujoco
 import numpy as np
 import pytest
 import trimesh
+from conftest import t2r
 
 from t2r_toolkit.errors import ConfigError, T2RError
 from t2r_toolkit.hands.model import build_hand
 from t2r_toolkit.hands.primitives import box_distance, capsule_surface, fit_box, fit_convex, segment_distance
 from t2r_toolkit.hands.spec import find_hand, parse_hand_spec, with_collision
 from t2r_toolkit.plugins import get_plugins
-
-from conftest import t2r
 
 
 def _dense_box(half: np.ndarray, n: int = 25) -> np.ndarray:
