@@ -11,7 +11,7 @@ from conftest import t2r
 from t2r_toolkit.errors import ConfigError, T2RError
 from t2r_toolkit.hands.model import build_hand
 from t2r_toolkit.hands.primitives import box_distance, capsule_surface, fit_box, fit_convex, segment_distance
-from t2r_toolkit.hands.spec import find_hand, parse_hand_spec, with_collision
+from t2r_toolkit.hands.spec import find_hand, load_hand_spec, parse_hand_spec, with_collision
 from t2r_toolkit.plugins import get_plugins
 
 
@@ -102,3 +102,31 @@ def test_cli_bad_collision_is_one_line_exit_2(command, tmp_path):
     args = [str(tmp_path / "missing.mcap")] if command == "eval" else ["--no-viewer", "--out", str(tmp_path)]
     result = t2r(command, "--collision", "boxes", "--hand", "leap", *args)
     assert (result.code, result.out, result.err) == (2, "", "error: --collision 'boxes': expected model or capsules\n")
+
+
+def test_a_hand_file_asks_for_capsules_and_a_mesh_becomes_its_capsule(tmp_path):
+    """``[collision] geoms = "capsules"`` in a hand file: a URDF finger whose collision is a capsule-shaped mesh
+    (STL, lying along the link's y, 10 mm off its origin) is built as that capsule, where the mesh was."""
+    from test_check_stages import two_finger_hand
+
+    mesh = trimesh.creation.capsule(height=0.03, radius=0.006, count=[12, 12])
+    mesh.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))  # axis z -> y
+    mesh.apply_translation([0.0, 0.0, 0.01])
+    mesh.export(tmp_path / "f2.stl")
+    path = two_finger_hand(tmp_path)
+    urdf = (tmp_path / "two.urdf").read_text().replace(
+        '<link name="f2"/>', '<link name="f2"><collision><geometry><mesh filename="f2.stl"/></geometry></collision></link>')
+    (tmp_path / "two.urdf").write_text(urdf)
+    (tmp_path / "two.toml").write_text(path.read_text() + '[collision]\ngeoms = "capsules"\ntolerance = 0.002\n')
+    spec = load_hand_spec(path)
+    meshes, capsules = build_hand(with_collision(spec, "model")).model, build_hand(spec).model
+    g = [i for i in range(meshes.ngeom) if meshes.geom_type[i] == mujoco.mjtGeom.mjGEOM_MESH]
+    assert len(g) == 1
+    g = g[0]
+    assert capsules.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
+    assert capsules.geom_size[g, :2] == pytest.approx([0.006, 0.015], abs=5e-4)
+    data = mujoco.MjData(capsules)
+    mujoco.mj_kinematics(capsules, data)
+    np.testing.assert_allclose(data.geom_xpos[g] - data.xpos[capsules.geom_bodyid[g]], [0, 0, 0.01], atol=5e-4)
+    axis = data.geom_xmat[g].reshape(3, 3)[:, 2]  # a capsule's axis is its z
+    assert abs(axis @ data.xmat[capsules.geom_bodyid[g]].reshape(3, 3)[:, 1]) > 0.999
