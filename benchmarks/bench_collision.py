@@ -174,7 +174,7 @@ def pair_costs(n: int = 50000) -> dict:
     return out
 
 
-def interleaved_rates(specs: dict, demo_path: Path, repeats: int = 6) -> dict:
+def interleaved_rates(specs: dict, demo_path: Path, repeats: int = 10) -> dict:
     """CPU-time frames/s of tracked reconstruction of ``demo_path`` with each collision set (``specs``: set ->
     HandSpec), the sets' runs alternating (so that the machine's load falls on both alike), and the ratio."""
     raw = read_demo(demo_path)
@@ -198,6 +198,47 @@ def interleaved_rates(specs: dict, demo_path: Path, repeats: int = 6) -> dict:
     return out
 
 
+def narrow_phase_pairs(spec, demo_path: Path) -> dict:
+    """Geom pairs per physics step that pass the broad phase (their bounding boxes overlap) and reach MuJoCo's
+    narrow phase, by geom-type pair, in the tracked reconstruction of ``demo_path``; counted by a contact filter
+    (`mujoco.set_mjcb_contactfilter`) that applies the default contype/conaffinity rule, so physics is unchanged.
+    ``bounding-spheres-apart``: pairs the narrow phase's first test (bounding spheres) turns away at once."""
+    raw = read_demo(demo_path)
+    demo = raw.resample(30.0)
+    valid = demo["/human/keypoints"].valid & demo["/human/wrist"].valid & demo["/object/pose"].valid
+    ref = retarget_keypoints(spec, demo["/human/keypoints"].data[valid], wrist=demo["/human/wrist"].data[valid],
+                             t=demo["/human/keypoints"].t[valid])
+    rec = Reconstructor(spec, scene_builder(DemoMetadata.of(raw)), track_task=False)
+    m = rec.model
+    counts, steps = {}, [0]
+
+    def contact_filter(model, data, g1, g2) -> int:
+        if not (m.geom_contype[g1] & m.geom_conaffinity[g2] or m.geom_contype[g2] & m.geom_conaffinity[g1]):
+            return 1  # the default rule: no contact
+        reach = m.geom_rbound[g1] + m.geom_rbound[g2] + max(m.geom_margin[g1], m.geom_margin[g2])
+        if np.linalg.norm(data.geom_xpos[g1] - data.geom_xpos[g2]) > reach:
+            key = "bounding-spheres-apart"
+        else:
+            key = "-".join(sorted(mujoco.mjtGeom(int(m.geom_type[g])).name[7:].lower() for g in (g1, g2)))
+        counts[key] = counts.get(key, 0) + 1
+        return 0
+
+    real = mujoco.mj_step
+
+    def counting(model, data):
+        real(model, data)
+        steps[0] += 1
+
+    mujoco.set_mjcb_contactfilter(contact_filter)
+    mujoco.mj_step = counting
+    try:
+        rec.run(ref.t - ref.t[0], ref.q, ref.q_base, demo["/object/pose"].data[valid])
+    finally:
+        mujoco.mj_step = real
+        mujoco.set_mjcb_contactfilter(None)
+    return {k: v / steps[0] for k, v in sorted(counts.items(), key=lambda x: -x[1])}
+
+
 def speed(results: dict, hands: list[str], demo_path: Path | None = None) -> None:
     """The speed sections into ``results``: per-pair collider costs, and per hand the interleaved frame rates of a
     pick (synthesized here when ``demo_path`` is None)."""
@@ -213,6 +254,9 @@ def speed(results: dict, hands: list[str], demo_path: Path | None = None) -> Non
             base = get_plugins().hands.get(name)
             rates = interleaved_rates({s: with_collision(base, s) for s in SETS}, demo_path)
             results["hands"].setdefault(name, {})["interleaved"] = rates
+            pairs = {s: narrow_phase_pairs(with_collision(base, s), demo_path) for s in SETS}
+            results["hands"][name]["narrow_phase_pairs_per_step"] = pairs
+            print(f"{name}: narrow-phase pairs a step {pairs}")
             print(f"{name}: CPU frames/s model {rates['model']['cpu_frames_per_s_median']:.0f}, capsules "
                   f"{rates['capsules']['cpu_frames_per_s_median']:.0f} ({rates['ratio_capsules_to_model']:.2f}x)")
 
