@@ -112,13 +112,14 @@ def _view(hand, screenshot: Path | None, host: str, port: int) -> None:
 def check(
     name_or_path: str = typer.Argument(..., help="Hand name, alias or path to a hand file."),
     allow_outside: bool = typer.Option(False, "--allow-outside", help=ALLOW_OUTSIDE_HELP),
+    collision: str | None = typer.Option(None, "--collision", help=COLLISION_HELP),
 ) -> None:
     """Compile the hand, resolve every name, check its kinematics against Pinocchio's and what every stage
     needs (tactile regions, collision geometry, fingertips). Exit 0 when usable (warnings on stderr), 2 otherwise."""
     from t2r_toolkit.hands.check import check_hand
 
     try:
-        spec = get_hand_spec(name_or_path, allow_outside=allow_outside)
+        spec = get_hand_spec(name_or_path, allow_outside=allow_outside, collision=collision)
     except ConfigErrors as exc:
         _report(exc.errors)
     except ConfigError as exc:
@@ -134,6 +135,14 @@ def check(
           if cross["frames"] else "FK not cross-checked")
     typer.echo(f"{spec.name}: ok ({facts['dof']} DoF, {len(facts['regions'])} tactile regions, "
                f"{facts['bodies']} bodies, {facts['geoms']} geoms; {fk})")
+    fits = facts["collision_fits"]
+    if fits:
+        fitted = [f for f in fits if f["primitive"] != f["original"]]
+        kept = [f["geom"] for f in fits if f["primitive"] == f["original"]]
+        worst = max((f["deviation_m"] for f in fitted), default=0.0)
+        typer.echo(f"collision: {len(fitted)} of {len(fits)} geoms as capsules or spheres (surface within "
+                   f"{worst * 1e3:.1f} mm), {len(kept)} beyond {spec.collision.tolerance * 1e3:g} mm kept"
+                   + (f": {', '.join(kept)}" if kept else ""))
 
 
 def _report(problems: list[ConfigError]) -> None:

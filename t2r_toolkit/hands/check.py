@@ -92,6 +92,8 @@ def check_hand(spec: HandSpec, *, samples: int = 20, seed: int = 0) -> CheckResu
         "mimic_joints": hand.report.mimic_joints,
         "added_sites": hand.report.added_sites,
         "dropped_geoms": hand.report.dropped_geoms,
+        "collision_fits": [{"geom": f.name, "original": f.original, "primitive": f.primitive,
+                            "deviation_m": f.deviation_m} for f in hand.report.collision_fits],
         "crosscheck": {"frames": len(cross.checked), "max_error_m": worst, "worst_frame": frame,
                        "skipped": cross.skipped},
     }

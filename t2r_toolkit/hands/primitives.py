@@ -133,24 +133,26 @@ def fit_box(half: tuple[float, float, float]) -> CapsuleFit:
     return _fit(box_surface(h), lambda p: box_distance(p, h), h)
 
 
+_CONVEX_FITS: dict[str, CapsuleFit] = {}
+"""Fits by the hull's vertices (rounded to 0.1 um): a hand's meshes are fitted once a process."""
+
+
 def fit_convex(vertices: np.ndarray) -> CapsuleFit:
     """The fitted capsule of the convex hull of ``vertices`` (V, 3) [m], in the vertices' frame: its axis along
     the longest side of the hull's oriented bounding box (trimesh), the deviation measured against the hull."""
+    vertices = np.asarray(vertices, float)
     key = hashlib.sha1(np.ascontiguousarray(np.round(vertices, 7)).tobytes()).hexdigest()
-    return _fit_convex_cached(key, np.array(vertices, float))
+    if key not in _CONVEX_FITS:
+        _CONVEX_FITS[key] = _fit_convex(vertices)
+    return _CONVEX_FITS[key]
 
 
-_CONVEX: dict[str, CapsuleFit] = {}
-
-
-def _fit_convex_cached(key: str, vertices: np.ndarray) -> CapsuleFit:
-    if key in _CONVEX:
-        return _CONVEX[key]
+def _fit_convex(vertices: np.ndarray) -> CapsuleFit:
     import trimesh
 
     hull = trimesh.convex.convex_hull(vertices)
-    T_geom_box = hull.bounding_box_oriented.primitive.transform  # the hull's oriented bounding box
-    extents = 0.5 * hull.bounding_box_oriented.primitive.extents
+    box = hull.bounding_box_oriented.primitive  # the hull's oriented bounding box
+    T_geom_box, extents = np.asarray(box.transform, float), 0.5 * np.asarray(box.extents, float)
     R, t = T_geom_box[:3, :3], T_geom_box[:3, 3]
     local = (hull.vertices - t) @ R  # hull in the box frame
     local_hull = trimesh.Trimesh(local, hull.faces, process=False)
@@ -165,9 +167,7 @@ def _fit_convex_cached(key: str, vertices: np.ndarray) -> CapsuleFit:
         return (points @ normals.T - offsets).max(axis=1)
 
     fit = _fit(surface, distance, extents)
-    fit = CapsuleFit(t + R @ fit.pos, R @ fit.axis, fit.radius, fit.half_length, fit.deviation_m)
-    _CONVEX[key] = fit
-    return fit
+    return CapsuleFit(t + R @ fit.pos, R @ fit.axis, fit.radius, fit.half_length, fit.deviation_m)
 
 
 def fit_geom(model: mujoco.MjModel, g: int) -> CapsuleFit | None:

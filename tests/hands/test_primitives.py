@@ -130,3 +130,12 @@ def test_a_hand_file_asks_for_capsules_and_a_mesh_becomes_its_capsule(tmp_path):
     np.testing.assert_allclose(data.geom_xpos[g] - data.xpos[capsules.geom_bodyid[g]], [0, 0, 0.01], atol=5e-4)
     axis = data.geom_xmat[g].reshape(3, 3)[:, 2]  # a capsule's axis is its z
     assert abs(axis @ data.xmat[capsules.geom_bodyid[g]].reshape(3, 3)[:, 1]) > 0.999
+
+
+def test_hands_check_lists_the_fits():
+    result = t2r("hands", "check", "leap", "--collision", "capsules")
+    assert result.code == 0, result.err
+    line = result.out.splitlines()[-1]
+    assert line.startswith("collision: 62 of 71 geoms as capsules or spheres (surface within 5.0 mm), 9 beyond 5 mm "
+                           "kept: palm_lower_3, "), line
+    assert t2r("hands", "check", "leap").out.splitlines()[-1].startswith("leap_right: ok")  # none with the model's
