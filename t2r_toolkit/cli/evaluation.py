@@ -90,7 +90,8 @@ def eval_command(
         rows = summary_rows(results)
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
-            write_json(out / "metrics.json", {"hand": spec.name, "mode": mode, "retargeter": retargeter, "rows": rows})
+            write_json(out / "metrics.json", {"hand": spec.name, "collision": spec.collision.geoms, "mode": mode,
+                                              "retargeter": retargeter, "rows": rows})
             if plot:
                 from t2r_toolkit.eval.plots import contact_timeline_png
 

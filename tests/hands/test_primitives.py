@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import mujoco
 import numpy as np
 import pytest
@@ -139,3 +141,19 @@ def test_hands_check_lists_the_fits():
     assert line.startswith("collision: 62 of 71 geoms as capsules or spheres (surface within 5.0 mm), 9 beyond 5 mm "
                            "kept: palm_lower_3, "), line
     assert t2r("hands", "check", "leap").out.splitlines()[-1].startswith("leap_right: ok")  # none with the model's
+
+
+def test_eval_and_collect_run_on_capsules(tmp_path):
+    """``--collision capsules`` reaches the retargeter and the reconstruction: eval records it, collect runs on it."""
+    from test_collect import scripted_pick
+
+    pick = scripted_pick(tmp_path / "pick.mcap", seconds=1.0)
+    result = t2r("eval", str(pick), "--collision", "capsules", "--out", str(tmp_path / "eval"), "--json")
+    assert result.code == 0, result.err
+    metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text())
+    assert (metrics["collision"], metrics["rows"][0]["frames"]) == ("capsules", 30)
+    result = t2r("collect", "--no-viewer", "--collision", "capsules", "--source", f"replay:{pick}", "--out",
+                 str(tmp_path / "demos"), "--json")
+    assert result.code == 0, result.err
+    (summary,) = json.loads(result.out)
+    assert summary["kept"]
