@@ -17,7 +17,7 @@ from t2r_toolkit.hands.spec import find_hand, load_hand_spec, parse_hand_spec, w
 from t2r_toolkit.plugins import get_plugins
 
 
-def _dense_box(half: np.ndarray, n: int = 25) -> np.ndarray:
+def _dense_box(half: np.ndarray) -> np.ndarray:
     """Box surface points on a finer grid than the fit's own samples (an independent check)."""
     rng = np.random.default_rng(0)
     p = rng.uniform(-1, 1, (20000, 3))
@@ -85,7 +85,7 @@ def test_built_capsules_stay_within_tolerance_of_the_model_geoms(name):
     np.testing.assert_allclose(caps.body_inertia, boxes.body_inertia)
 
 
-def test_bad_collision_values_are_one_line_errors(tmp_path):
+def test_bad_collision_values_are_one_line_errors():
     with pytest.raises(T2RError, match=r"^--collision 'boxes': expected model or capsules$"):
         find_hand("leap", collision="boxes")
     spec = get_plugins().hands.get("leap")
@@ -157,3 +157,33 @@ def test_eval_and_collect_run_on_capsules(tmp_path):
     assert result.code == 0, result.err
     (summary,) = json.loads(result.out)
     assert summary["kept"]
+
+
+def test_a_retargeting_process_builds_its_hand_on_capsules(tmp_path):
+    """The live loop's per-hand process (`RemoteRetargeter`) gets ``--collision`` too: its targets are those of a
+    local retargeter on capsules, not on the model's boxes (the IK settles elsewhere with other geoms)."""
+    from test_collect import scripted_pick
+
+    from t2r_toolkit.demo.reader import read_demo
+    from t2r_toolkit.retarget.contract import Observation
+    from t2r_toolkit.retarget.kinematic import KinematicRetargeter
+    from t2r_toolkit.retarget.remote import RemoteRetargeter
+    from t2r_toolkit.types import HandMotionFrame
+
+    demo = read_demo(scripted_pick(tmp_path / "pick.mcap", seconds=1.0))
+    kp, wrist = demo["/human/keypoints"], demo["/human/wrist"]
+    frames = [HandMotionFrame(t_device=float(kp.t[i]), t_host=float(kp.t[i]), keypoints=kp.data[i],
+                              wrist=wrist.data[i], side="right") for i in range(0, 30, 6)]
+    boxes, capsules = KinematicRetargeter(find_hand("leap")), KinematicRetargeter(find_hand("leap", collision="capsules"))
+    remote = RemoteRetargeter("kinematic", "leap", collision="capsules")
+    try:
+        remote.wait_ready(60.0)
+        apart = 0.0
+        for f in frames:
+            obs = Observation(f.t, f)
+            q = remote.push(obs).q
+            np.testing.assert_array_equal(q, capsules.push(obs).q)
+            apart = max(apart, np.abs(q - boxes.push(obs).q).max())
+        assert apart > 0.1
+    finally:
+        remote.close()
