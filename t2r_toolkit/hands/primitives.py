@@ -23,7 +23,6 @@ from functools import lru_cache
 
 import mujoco
 import numpy as np
-from scipy.optimize import minimize
 
 FITTED_TYPES = {int(mujoco.mjtGeom.mjGEOM_BOX): "box", int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder",
                 int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): "ellipsoid", int(mujoco.mjtGeom.mjGEOM_MESH): "mesh"}
@@ -105,6 +104,8 @@ def capsule_deviation(surface: np.ndarray, distance, axis: np.ndarray, radius: f
 def _fit(surface: np.ndarray, distance, extents: np.ndarray) -> CapsuleFit:
     """The capsule along the longest of the principal ``extents`` (3,) (half-extents on the frame's axes) that
     minimises the deviation from the geom (its ``surface`` samples, its signed ``distance``)."""
+    from scipy.optimize import minimize  # only when a hand asks for capsules
+
     order = np.argsort(extents)[::-1]
     a, b, c = extents[order]
     axis = np.eye(3)[order[0]]
