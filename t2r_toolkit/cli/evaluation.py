@@ -51,12 +51,17 @@ def eval_command(
     ray: Annotated[str | None, typer.Option("--ray", help="Evaluate every DEMO as a Ray task on the cluster at this "
                                                           "address (auto: the running one; local: start one here). "
                                                           "Needs the ray extra.")] = None,
+    batch: Annotated[int | None, typer.Option(
+        "--batch", min=1, help="Reconstruct this many DEMOs together, their physics stepped in threads "
+                               "(default 8; 1: one after another). The results are the same.")] = None,
+    threads: Annotated[int | None, typer.Option(
+        "--threads", min=0, help="Physics threads of a batch (default 0: every core).")] = None,
 ) -> None:
     """Retarget, reconstruct the robot's contacts and score them: preference alignment (vs the human's touch),
     tactile fidelity (vs a real robot's, when recorded), completion and object error (free mode)."""
     from t2r_toolkit.cli.progress import Progress
     from t2r_toolkit.errors import T2RError
-    from t2r_toolkit.eval.evaluate import evaluate_demo, summary_rows
+    from t2r_toolkit.eval.evaluate import DEFAULT_BATCH, evaluate_demos, summary_rows
     from t2r_toolkit.jsonio import write_json
 
     if mode not in ("tracked", "free"):
@@ -71,6 +76,9 @@ def eval_command(
     for path in [*demos, *(replay or [])]:
         if not path.is_file():
             raise T2RError(f"{path}: no such demonstration file")
+    if ray is not None and (batch is not None or threads is not None):
+        raise T2RError("--batch/--threads are for the evaluation in this process; with --ray every DEMO is a Ray "
+                       "task: give one or the other")
     if replay and len(replay) != len(demos):
         raise T2RError(f"--replay: {len(replay)} replay recordings for {len(demos)} demonstrations; give one per DEMO")
     options = {"retargeter": retargeter, "mode": mode, "rate_hz": rate, "threshold": threshold}
@@ -84,9 +92,10 @@ def eval_command(
                 from t2r_toolkit.robot.recording import with_replay
 
                 inputs = [with_replay(d, r) for d, r in zip(demos, replay)]
-            for i, (path, demo) in enumerate(zip(demos, inputs), 1):
-                task = progress.task(f"[{i}/{len(demos)}] {path.name}")
-                results.append(evaluate_demo(demo, spec, **options, progress=task.update))
+            results = evaluate_demos(
+                inputs, spec, **options, batch=DEFAULT_BATCH if batch is None else batch,
+                threads=0 if threads is None else threads,
+                progress=lambda i: progress.task(f"[{i + 1}/{len(demos)}] {demos[i].name}").update)
         rows = summary_rows(results)
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)

@@ -23,11 +23,12 @@ from pathlib import Path
 import numpy as np
 
 from t2r_toolkit.demo.model import Demo
-from t2r_toolkit.demo.prepare import prepare, zero_order_hold
+from t2r_toolkit.demo.prepare import PreparedDemo, prepare, zero_order_hold
 from t2r_toolkit.errors import T2RError
 from t2r_toolkit.eval.metrics import ContactEvaluation, aggregate, evaluate_contacts, object_motion_error
 from t2r_toolkit.hands.spec import HandSpec
 from t2r_toolkit.retarget import DEFAULT as DEFAULT_RETARGETER
+from t2r_toolkit.retarget.contract import RetargetResult
 from t2r_toolkit.retarget.offline import run_retargeter
 from t2r_toolkit.retarget.registry import build_retargeter, retargeter_needs
 from t2r_toolkit.sensors.robot_tactile import robot_contacts
@@ -102,11 +103,19 @@ def _real_contacts(demo: Demo, spec: HandSpec, t: np.ndarray) -> np.ndarray | No
         raise T2RError(f"{demo.path or 'demo'}: the real robot's touch: {exc}") from None
 
 
-def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = DEFAULT_RETARGETER,
-                  mode: Mode = "tracked",
-                  rate_hz: float = DEFAULT_RATE_HZ, threshold: float = CONTACT_THRESHOLD_N,
-                  progress: Callable[[int, int], None] | None = None) -> DemoEvaluation:
-    """Evaluate one demonstration on one hand with the registered retargeter ``retargeter``."""
+@dataclass(frozen=True)
+class Retargeted:
+    """A demonstration ready to reconstruct: its prepared frames, its task scene's builder, the robot targets."""
+
+    demo: PreparedDemo
+    build: Callable
+    ref: RetargetResult
+
+
+def retarget_for_eval(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = DEFAULT_RETARGETER,
+                      mode: Mode = "tracked", rate_hz: float = DEFAULT_RATE_HZ,
+                      progress: Callable[[int, int], None] | None = None) -> Retargeted:
+    """Steps 1 and 2 of the module docstring: prepare, rebuild the scene, retarget."""
     needs = retargeter_needs(retargeter)
     if needs.future and mode != "free":
         raise T2RError(f"{retargeter}: a retargeter that needs the whole demonstration (a teacher) is evaluated in "
@@ -115,10 +124,13 @@ def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = 
     build = scene_builder(demo.meta)
     geometry = task_object_geometry(build, demo.meta.object or "object") if needs.object_geometry else None
     ref = run_retargeter(build_retargeter(retargeter, spec, geometry=geometry), demo, progress=progress)
+    return Retargeted(demo, build, ref)
+
+
+def score_demo(item: Retargeted, out: Reconstruction, spec: HandSpec, mode: Mode) -> DemoEvaluation:
+    """Step 3: the reconstruction ``out`` of ``item`` scored against the human's (and the real robot's) touch."""
+    demo, ref = item.demo, item.ref
     t, poses = demo.t, demo.object_pose
-    # the task metric means nothing while the object follows its tracked pose: track it only in free mode
-    rec = Reconstructor(spec, build, mode=mode, threshold=threshold, track_task=mode != "tracked")
-    out: Reconstruction = rec.run(t - t[0], ref.q, ref.q_base, poses)
     human = demo.touch_on(spec)
     preference = evaluate_contacts(out.contact, human, t)
     real = _real_contacts(demo.raw, spec, t)
@@ -133,6 +145,54 @@ def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = 
                           retarget_ms=float(np.median(ref.ms)), reconstruct_ms=float(np.median(out.compute_ms)),
                           frames=len(t), t_start=float(t[0]), t=t - t[0], robot=out.contact, human=human, real=real,
                           regions=out.regions)
+
+
+def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = DEFAULT_RETARGETER,
+                  mode: Mode = "tracked",
+                  rate_hz: float = DEFAULT_RATE_HZ, threshold: float = CONTACT_THRESHOLD_N,
+                  progress: Callable[[int, int], None] | None = None) -> DemoEvaluation:
+    """Evaluate one demonstration on one hand with the registered retargeter ``retargeter``."""
+    item = retarget_for_eval(path, spec, retargeter=retargeter, mode=mode, rate_hz=rate_hz, progress=progress)
+    t = item.demo.t
+    # the task metric means nothing while the object follows its tracked pose: track it only in free mode
+    rec = Reconstructor(spec, item.build, mode=mode, threshold=threshold, track_task=mode != "tracked")
+    return score_demo(item, rec.run(t - t[0], item.ref.q, item.ref.q_base, item.demo.object_pose), spec, mode)
+
+
+DEFAULT_BATCH = 8
+"""Demonstrations reconstructed together by `evaluate_demos` (docs/evaluation.md: the measured choice)."""
+
+
+def evaluate_demos(paths: Sequence[str | Path | Demo], spec: HandSpec, *, batch: int = DEFAULT_BATCH,
+                   threads: int = 0, retargeter: str = DEFAULT_RETARGETER, mode: Mode = "tracked",
+                   rate_hz: float = DEFAULT_RATE_HZ, threshold: float = CONTACT_THRESHOLD_N,
+                   progress: Callable[[int], Callable[[int, int], None] | None] | None = None
+                   ) -> list[DemoEvaluation]:
+    """`evaluate_demo` of every demonstration of ``paths``, ``batch`` at a time: each retargeted in turn, then
+    their physics stepped together on ``threads`` threads (0: every core) in one `BatchReconstructor`; the same
+    evaluations as `evaluate_demo` one after another (``batch`` 1 is that), bar the timings. ``progress(i)``: the
+    retargeting progress callback of demonstration ``i``, asked for as it starts."""
+    from t2r_toolkit.sim.batch import BatchReconstructor, check_threads
+
+    check_threads(threads)
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise T2RError(f"batch {batch!r}: expected an integer >= 1 (demonstrations reconstructed together)")
+    results: list[DemoEvaluation] = []
+    for first in range(0, len(paths), batch):
+        chunk = range(first, min(first + batch, len(paths)))
+        if len(chunk) == 1:
+            i = chunk[0]
+            results.append(evaluate_demo(paths[i], spec, retargeter=retargeter, mode=mode, rate_hz=rate_hz,
+                                         threshold=threshold, progress=None if progress is None else progress(i)))
+            continue
+        items = [retarget_for_eval(paths[i], spec, retargeter=retargeter, mode=mode, rate_hz=rate_hz,
+                                   progress=None if progress is None else progress(i)) for i in chunk]
+        rec = BatchReconstructor.of(spec, [item.build for item in items], modes=mode, threshold=threshold,
+                                    track_task=mode != "tracked", threads=threads)
+        outs = rec.run([item.demo.t - item.demo.t[0] for item in items], [item.ref.q for item in items],
+                       [item.ref.q_base for item in items], [item.demo.object_pose for item in items])
+        results.extend(score_demo(item, out, spec, mode) for item, out in zip(items, outs))
+    return results
 
 
 def summary_rows(evaluations: Sequence[DemoEvaluation]) -> list[dict]:

@@ -102,6 +102,15 @@ class HandObjectScene:
         s = self.slide if slide is None else slide
         return (s[..., 6] + np.sum((pose[..., :3] - s[..., :3]) * s[..., 3:6], axis=-1))[..., None]
 
+    def hold_q(self, pose: np.ndarray) -> np.ndarray:
+        """`object_q` of one pose (7,) with the same arithmetic and less overhead (once per frame in a loop)."""
+        if not self.object_free:
+            return self.object_q(pose)
+        q = np.array(pose, float)
+        quat = q[3:]
+        quat /= np.sqrt(np.add.reduce(quat * quat))  # np.linalg.norm(axis=-1)'s arithmetic
+        return q
+
     def hold(self, qpos: np.ndarray, qvel: np.ndarray, object_q: np.ndarray, rows=slice(None)) -> None:
         """Hold the object of worlds ``rows`` at ``object_q`` (n, 7 | 1) with zero velocity."""
         qpos[rows, self.object_qadr] = object_q

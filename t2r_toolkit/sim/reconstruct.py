@@ -72,10 +72,7 @@ class Reconstructor:
 
     def __init__(self, spec: HandSpec, build_task, *, mode: Mode = "tracked", threshold: float = CONTACT_THRESHOLD_N,
                  guide_after: float | None = None, track_task: bool = True):
-        if mode not in ("tracked", "free", "guided"):
-            raise T2RError(f"reconstruction mode {mode!r}: expected tracked, free or guided")
-        if mode == "guided" and guide_after is None:
-            raise T2RError("guided reconstruction needs guide_after [s]")
+        check_mode(mode, guide_after)
         self.scene = HandObjectScene(spec, build_task, prefix=ROBOT_PREFIX)
         self.instance, self.model, self.hand = self.scene.instance, self.scene.model, self.scene.hand
         self.data = mujoco.MjData(self.model)
@@ -106,10 +103,7 @@ class Reconstructor:
         self.t = 0.0
 
     def _new_tracker(self):
-        """The task's tracker, or None; in tracked mode without the checks a forced object makes meaningless."""
-        if not self.track_task:
-            return None
-        return self.instance.tracker(self.model, hands=(ROBOT_PREFIX,), object_tracked=self.mode == "tracked")
+        return new_tracker(self.scene, self.mode, self.track_task)
 
     def _hold(self, pose: np.ndarray) -> None:
         """Put the object on ``pose`` (7,) with zero velocity (free joint), or its slide at the projected opening."""
@@ -120,17 +114,17 @@ class Reconstructor:
              object_pose: np.ndarray | None = None) -> ContactState:
         """Advance ``dt`` [s] towards the targets; ``object_pose`` (7,) is the tracked (or reference) pose."""
         start = time.perf_counter()
-        held = self.mode == "tracked" or (self.mode == "guided" and self.t >= self.guide_after)
+        held = is_held(self.mode, self.t, self.guide_after)
         if held and object_pose is None:
             raise T2RError(f"{self.mode} reconstruction needs the object pose every frame")
         model, data, scene = self.model, self.data, self.scene
         # the scene's set_targets for this one world: hand joints clipped to their limits (np.clip's arithmetic)
         target = np.minimum(np.maximum(np.concatenate([q_target, q_base_target]), scene.lower), scene.upper)
         data.ctrl[scene.actuators] = target
-        substeps = max(1, round(dt / model.opt.timestep))
+        substeps = substeps_of(dt, model.opt.timestep)
         step = mujoco.mj_step
         if held:
-            hold = self._object_q(object_pose)  # once per frame, not per substep
+            hold = scene.hold_q(object_pose)  # once per frame, not per substep
             object_qpos, object_qvel = self._object_qpos, self._object_qvel
             for _ in range(substeps):
                 object_qpos[:] = hold
@@ -151,21 +145,10 @@ class Reconstructor:
         pose = np.concatenate([self.data.xpos[body], self.data.xquat[body]])
         return ContactState(self.t, forces >= self.threshold, forces, pose, 1000 * (time.perf_counter() - start))
 
-    def _object_q(self, pose: np.ndarray) -> np.ndarray:
-        """The scene's `object_q` of one pose (7,), with the same arithmetic and less overhead."""
-        scene = self.scene
-        if not scene.object_free:
-            return scene.object_q(pose)
-        q = np.array(pose, float)
-        quat = q[3:]
-        quat /= np.sqrt(np.add.reduce(quat * quat))  # np.linalg.norm(axis=-1)'s arithmetic
-        return q
-
     def run(self, t: np.ndarray, q: np.ndarray, q_base: np.ndarray, object_pose: np.ndarray | None) -> Reconstruction:
         """A whole trajectory at the timestamps ``t (T,)``: targets ``q (T, dof)``, ``q_base (T, 6)``, poses (T, 7)."""
         T = len(t)
-        if object_pose is None and self.mode != "free":
-            raise T2RError(f"{self.mode} reconstruction needs object poses")
+        check_poses(self.mode, object_pose)
         self.reset(q[0], q_base[0], None if object_pose is None else object_pose[0])
         K = len(self.hand.region_names)
         contact, forces = np.zeros((T, K), bool), np.zeros((T, K))
@@ -175,10 +158,48 @@ class Reconstructor:
             state = self.step(q[i], q_base[i], float(dts[i]) if i else self.model.opt.timestep,
                               None if object_pose is None else object_pose[i])
             contact[i], forces[i], poses[i], ms[i] = state.contact, state.forces, state.object_pose, state.compute_ms
-        completion = failure = success = None
-        details = {}
-        if self.tracker is not None:
-            completion, failure, details = self.tracker.completion(), self.tracker.failed(), self.tracker.details()
-            success = self.tracker.success()
-        return Reconstruction(np.asarray(t, float), contact, forces, poses, ms, tuple(self.hand.region_names),
-                              self.mode, completion, failure, success, details)
+        return reconstruction(t, contact, forces, poses, ms, self.scene.regions, self.mode, self.tracker)
+
+
+# -- what `Reconstructor` and the batched `t2r_toolkit.sim.batch.BatchReconstructor` share -------------------------
+def check_mode(mode: str, guide_after: float | None) -> None:
+    """A known mode, and guided with its ``guide_after`` [s]."""
+    if mode not in ("tracked", "free", "guided"):
+        raise T2RError(f"reconstruction mode {mode!r}: expected tracked, free or guided")
+    if mode == "guided" and guide_after is None:
+        raise T2RError("guided reconstruction needs guide_after [s]")
+
+
+def check_poses(mode: str, object_pose: np.ndarray | None) -> None:
+    """A whole trajectory in tracked or guided mode needs the object's poses."""
+    if object_pose is None and mode != "free":
+        raise T2RError(f"{mode} reconstruction needs object poses")
+
+
+def is_held(mode: str, t: float, guide_after: float | None) -> bool:
+    """Whether a frame starting at ``t`` [s] holds the object on its pose (tracked; guided from ``guide_after``)."""
+    return mode == "tracked" or (mode == "guided" and t >= guide_after)
+
+
+def substeps_of(dt: float, timestep: float) -> int:
+    """Physics steps of ``timestep`` [s] in a frame of ``dt`` [s] (at least one)."""
+    return max(1, round(dt / timestep))
+
+
+def new_tracker(scene: HandObjectScene, mode: str, track_task: bool):
+    """The task's tracker, or None; in tracked mode without the checks a forced object makes meaningless."""
+    if not track_task:
+        return None
+    return scene.instance.tracker(scene.model, hands=(ROBOT_PREFIX,), object_tracked=mode == "tracked")
+
+
+def reconstruction(t: np.ndarray, contact: np.ndarray, forces: np.ndarray, poses: np.ndarray, ms: np.ndarray,
+                   regions: tuple[str, ...], mode: str, tracker) -> Reconstruction:
+    """The `Reconstruction` of a finished trajectory, with its tracker's score (None: no task metric)."""
+    completion = failure = success = None
+    details = {}
+    if tracker is not None:
+        completion, failure, details = tracker.completion(), tracker.failed(), tracker.details()
+        success = tracker.success()
+    return Reconstruction(np.asarray(t, float), contact, forces, poses, ms, regions, mode, completion, failure,
+                          success, details)
