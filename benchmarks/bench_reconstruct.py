@@ -12,6 +12,13 @@ With ``--collision model capsules`` (the default) each hand runs twice, with its
 
     python benchmarks/bench_reconstruct.py [--repeats 5] [--collision model capsules]
         [--out benchmarks/results/reconstruct.json]
+
+``--batch 1,2,4,8 --threads 1,2``: many demonstrations at once instead (`t2r_toolkit.sim.batch`): K synthetic
+pick demonstrations (seeds 1..K, LEAP, 2 ms, tracked) reconstructed one after another by `Reconstructor` and
+together by `BatchReconstructor` on each thread count, side by side in one run: frames/s by wall time (median, p5
+over the repeats: the p95 of the run time) and by the process's CPU time (per core), per-frame ms (median, p95);
+then ``t2r eval`` of ``--eval-demos`` of them, ``--batch 1`` against ``--batch K --threads N``. Writes
+benchmarks/results/reconstruct_batch.json (``--out`` to change).
 """
 
 from __future__ import annotations
@@ -74,13 +81,125 @@ def in_step_share(rec: Reconstructor, t: np.ndarray, ref, poses: np.ndarray) -> 
     return inside[0] / max(total - calls[0] * per_call, inside[0])
 
 
+def _counts(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated integers") from None
+    if not values or min(values) < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected integers >= 0")
+    return values
+
+
+def _rates(frames: int, walls: list[float], cpus: list[float], ms: np.ndarray) -> dict:
+    fps = frames / np.asarray(walls)
+    return {"frames": frames, "frames_per_s_median": float(np.median(fps)), "frames_per_s_p5": float(np.percentile(fps, 5)),
+            "frames_per_cpu_s_median": float(np.median(frames / np.asarray(cpus))),
+            "frame_ms_median": float(np.median(ms)), "frame_ms_p95": float(np.percentile(ms, 95))}
+
+
+def batch_main(args) -> None:
+    """The ``--batch`` mode (see the module docstring)."""
+    import contextlib
+    import io
+
+    from t2r_toolkit.cli import main as t2r
+    from t2r_toolkit.demo.prepare import prepare
+    from t2r_toolkit.retarget.offline import run_retargeter
+    from t2r_toolkit.retarget.registry import build_retargeter
+    from t2r_toolkit.sim.batch import BatchReconstructor
+
+    spec = get_plugins().hands.get("leap")
+    n_demos = max(max(args.batch), args.eval_demos)
+    results = {"benchmark": "reconstruct_batch", "hand": spec.name, "timestep_ms": 2, "mode": "tracked",
+               "repeats": args.repeats, "machine": {"cpu": platform.processor() or platform.machine(),
+                                                    "cores": os.cpu_count(), "load_avg_start": os.getloadavg()},
+               "batch": {}, "eval": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = []
+        for seed in range(1, n_demos + 1):
+            paths.append(Path(tmp) / f"pick_{seed}.mcap")
+            synthesize("pick", object="cube", style="pinch", seed=seed, path=paths[-1])
+        worlds = []
+        for path in paths[:max(args.batch)]:
+            demo = prepare(path, RATE_HZ, touch=False)
+            ref = run_retargeter(build_retargeter("kinematic", spec), demo)
+            worlds.append((scene_builder(DemoMetadata.of(demo.raw)), demo.t - demo.t[0], ref.q, ref.q_base,
+                           demo.object_pose))
+        for K in args.batch:
+            chosen = worlds[:K]
+            frames = sum(len(w[1]) for w in chosen)
+            serial = [Reconstructor(spec, w[0], track_task=False) for w in chosen]
+            batches = {n: BatchReconstructor.of(spec, [w[0] for w in chosen], track_task=False, threads=n)
+                       for n in args.threads}
+            walls = {"serial": [], **{n: [] for n in args.threads}}
+            cpus = {key: [] for key in walls}
+            ms = {key: [] for key in walls}
+            for _ in range(args.repeats):  # interleaved, so that the load falls on every variant alike
+                start, start_cpu = time.perf_counter(), time.process_time()
+                outs = [rec.run(*w[1:]) for rec, w in zip(serial, chosen)]
+                walls["serial"].append(time.perf_counter() - start)
+                cpus["serial"].append(time.process_time() - start_cpu)
+                ms["serial"].extend(np.concatenate([o.compute_ms for o in outs]))
+                for n, batch in batches.items():
+                    start, start_cpu = time.perf_counter(), time.process_time()
+                    outs = batch.run(*[[w[k] for w in chosen] for k in range(1, 5)])
+                    walls[n].append(time.perf_counter() - start)
+                    cpus[n].append(time.process_time() - start_cpu)
+                    # the frame's wall time (each world's compute_ms is it over the K worlds)
+                    ms[n].extend(outs[0].compute_ms * K)
+            row = {"serial": _rates(frames, walls["serial"], cpus["serial"], np.asarray(ms["serial"]))}
+            for n in args.threads:
+                row[f"threads_{n}"] = _rates(frames, walls[n], cpus[n], np.asarray(ms[n]))
+            results["batch"][str(K)] = row
+            line = "  ".join(f"{key} {r['frames_per_s_median']:6.0f} (p5 {r['frames_per_s_p5']:.0f}, "
+                             f"{r['frames_per_cpu_s_median']:.0f}/cpu-s)" for key, r in row.items())
+            print(f"K={K:2d} frames/s: {line}")
+        demos = [str(p) for p in paths[:args.eval_demos]]
+        runs = [("serial", ["--batch", "1"])] + [(f"batch_{args.eval_demos}_threads_{n}",
+                                                 ["--batch", str(args.eval_demos), "--threads", str(n)])
+                                                for n in args.threads]
+        walls = {name: [] for name, _ in runs}
+        rows = {}
+        for _ in range(args.eval_repeats):
+            for name, extra in runs:
+                start = time.perf_counter()
+                with contextlib.redirect_stdout(io.StringIO()) as out, contextlib.redirect_stderr(io.StringIO()):
+                    code = t2r(["eval", *demos, "--json", *extra])
+                walls[name].append(time.perf_counter() - start)
+                if code != 0:
+                    raise SystemExit(f"t2r eval {' '.join(extra)} failed ({code})")
+                rows[name] = [{k: v for k, v in r.items() if not k.endswith("_ms")} for r in json.loads(out.getvalue())]
+        same = all(r == rows["serial"] for r in rows.values())
+        results["eval"] = {"demos": args.eval_demos, "retargeter": "default", "same_metrics": same,
+                           **{name: {"wall_s_median": float(np.median(w)), "wall_s_all": w} for name, w in walls.items()}}
+        print(f"t2r eval of {args.eval_demos} demos: " + ", ".join(
+            f"{name} {np.median(w):.2f} s" for name, w in walls.items()) + f"; same metrics: {same}")
+    results["machine"]["load_avg_end"] = os.getloadavg()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=2))
+    print(f"wrote {args.out}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "reconstruct.json")
+    parser.add_argument("--out", type=Path, default=None, help="default: benchmarks/results/reconstruct.json "
+                                                               "(--batch: reconstruct_batch.json)")
+    parser.add_argument("--batch", type=_counts, default=None, help="K demonstrations at once, e.g. 1,2,4,8")
+    parser.add_argument("--threads", type=_counts, default=[1, 2], help="with --batch: thread counts (0: every core)")
+    parser.add_argument("--eval-demos", type=int, default=8, help="with --batch: demonstrations for the t2r eval timing")
+    parser.add_argument("--eval-repeats", type=int, default=2)
     parser.add_argument("--collision", nargs="+", choices=COLLISION_GEOMS, default=list(COLLISION_GEOMS))
     args = parser.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    if args.batch is not None:
+        if min(args.batch) < 1:
+            parser.error("--batch: expected counts >= 1")
+        args.out = args.out or Path(__file__).parent / "results" / "reconstruct_batch.json"
+        batch_main(args)
+        return
+    args.out = args.out or Path(__file__).parent / "results" / "reconstruct.json"
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "pick.mcap"
         synthesize("pick", object="cube", style="pinch", seed=1, path=path)

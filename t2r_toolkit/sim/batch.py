@@ -69,11 +69,30 @@ class _Group:
         b.set_models([s.model for s in scenes])
         self.qpos, self.qvel, self.ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self.sensordata, self.xpos, self.xquat = b.bind("sensordata"), b.bind("xpos"), b.bind("xquat")
+        qa, va = self.scene.object_qadr, self.scene.object_vadr  # contiguous (one joint)
+        self._qslice, self._vslice = slice(int(qa[0]), int(qa[-1]) + 1), slice(int(va[0]), int(va[-1]) + 1)
 
-    def hold(self, rows: np.ndarray, object_q: np.ndarray) -> None:
-        """The object of worlds ``rows`` on ``object_q`` (n, 7 | 1) with zero velocity (`HandObjectScene.hold`)."""
-        self.qpos[rows[:, None], self.scene.object_qadr] = object_q
-        self.qvel[rows[:, None], self.scene.object_vadr] = 0.0
+    def ids(self, rows: np.ndarray) -> np.ndarray | None:
+        """``rows`` as a batch call's ``ids``: None for every world (a call with ids costs 15-30 us more)."""
+        return None if len(rows) == self.batch.nsim else rows
+
+    def holder(self, rows: np.ndarray, object_q: np.ndarray) -> Callable[[], None]:
+        """A call that puts the object of worlds ``rows`` on ``object_q`` (n, 7 | 1) with zero velocity
+        (`HandObjectScene.hold`), its indexing worked out once for the many substeps of a frame."""
+        qpos, qvel = self.qpos, self.qvel
+        if len(rows) == self.batch.nsim:  # every world: plain slices, the poses in row order
+            q, qs, vs = object_q[np.argsort(rows)], self._qslice, self._vslice
+
+            def hold() -> None:
+                qpos[:, qs] = q
+                qvel[:, vs] = 0.0
+        else:
+            qi, vi = (rows[:, None], self.scene.object_qadr), (rows[:, None], self.scene.object_vadr)
+
+            def hold() -> None:
+                qpos[qi] = object_q
+                qvel[vi] = 0.0
+        return hold
 
     def advance(self, rows: np.ndarray, substeps: np.ndarray, held: np.ndarray, object_q: np.ndarray) -> None:
         """Step worlds ``rows`` ``substeps`` (n,) physics steps each; the ``held`` (n,) ones with their object on
@@ -81,14 +100,18 @@ class _Group:
         b = self.batch
         if not held.any():
             for n in np.unique(substeps):
-                b.step(ids=rows[substeps == n], nstep=int(n))
+                b.step(ids=self.ids(rows[substeps == n]), nstep=int(n))
             return
-        for k in range(int(substeps.max())):  # the free worlds step along, one substep a call
-            live = substeps > k
-            self.hold(rows[held & live], object_q[live[held]])
-            b.step(ids=rows[live], nstep=1)
-        self.hold(rows[held], object_q)
-        b.forward(ids=rows[held], stage=_POSITION)
+        done = 0
+        for n in np.unique(substeps):  # the free worlds step along, one substep a call
+            live = substeps >= n  # the worlds that still step in substeps done..n-1
+            hold, ids = self.holder(rows[held & live], object_q[live[held]]), self.ids(rows[live])
+            for _ in range(done, int(n)):
+                hold()
+                b.step(ids=ids, nstep=1)
+            done = int(n)
+        self.holder(rows[held], object_q)()
+        b.forward(ids=self.ids(rows[held]), stage=_POSITION)
 
 
 class BatchReconstructor:
@@ -162,7 +185,7 @@ class BatchReconstructor:
             group.ctrl[rows[:, None], group.scene.actuators] = target
             for j, row in zip(at, rows):
                 if poses[j] is not None:
-                    group.hold(np.array([row]), self.scenes[ids[j]].object_q(poses[j])[None])
+                    group.holder(np.array([row]), self.scenes[ids[j]].object_q(poses[j])[None])()
             group.batch.forward(rows)
         for i in ids:
             self.trackers[i] = new_tracker(self.scenes[i], self.modes[i], self.track_task)
