@@ -75,21 +75,31 @@ def test_the_batch_is_serial_reconstructors_bit_for_bit(trajectories, threads):
 
 
 def test_step_by_step_matches_and_a_reset_starts_over(trajectories):
-    """The per-frame `step` (what a closed-loop caller uses) on a subset of worlds, then a second run: the same."""
+    """The per-frame `step` (what a closed-loop caller uses) on a subset of worlds, with frames of other lengths in
+    one batch (a held world beside a free one), then whole runs twice: the same as serial."""
     spec, worlds = trajectories
-    build, t, q, q_base, poses = worlds[1]
-    serial = Reconstructor(spec, build, mode="tracked", track_task=False)
-    serial.reset(q[0], q_base[0], poses[0])
-    batch = BatchReconstructor.of(spec, [worlds[0][0], build], modes="tracked", track_task=False, threads=2)
-    batch.reset([1], q[:1], q_base[:1], [poses[0]])
+    modes = ["tracked", "free", "free"]
+    batch = BatchReconstructor.of(spec, [w[0] for w in worlds], modes=modes, track_task=False, threads=2)
+    ids, dts = [0, 2], [1 / 30, 1 / 60]  # the two picks: one batch, 17 and 8 substeps a frame
+    serial = [Reconstructor(spec, worlds[i][0], mode=modes[i], track_task=False) for i in ids]
+    q0 = [worlds[i][2][0] for i in ids]
+    qb0 = [worlds[i][3][0] for i in ids]
+    p0 = [worlds[i][4][0] for i in ids]
+    for rec, q, qb, p in zip(serial, q0, qb0, p0):
+        rec.reset(q, qb, p)
+    batch.reset(ids, np.array(q0), np.array(qb0), p0)
     for k in range(1, 40):
-        a = serial.step(q[k], q_base[k], t[k] - t[k - 1], poses[k])
-        (b,) = batch.step([1], q[k][None], q_base[k][None], [t[k] - t[k - 1]], [poses[k]])
-        np.testing.assert_array_equal(b.forces, a.forces)
-        np.testing.assert_array_equal(b.object_pose, a.object_pose)
-        assert b.t == a.t
-    first = batch.run(*[[w[k] for w in worlds[:2]] for k in range(1, 5)])
-    again = batch.run(*[[w[k] for w in worlds[:2]] for k in range(1, 5)])
+        q = np.array([worlds[i][2][k] for i in ids])
+        qb = np.array([worlds[i][3][k] for i in ids])
+        poses = [worlds[i][4][k] for i in ids]
+        states = batch.step(ids, q, qb, dts, poses)
+        for j, rec in enumerate(serial):
+            a = rec.step(q[j], qb[j], dts[j], poses[j])
+            np.testing.assert_array_equal(states[j].forces, a.forces)
+            np.testing.assert_array_equal(states[j].object_pose, a.object_pose)
+            assert states[j].t == a.t
+    first = batch.run(*[[w[k] for w in worlds] for k in range(1, 5)])
+    again = batch.run(*[[w[k] for w in worlds] for k in range(1, 5)])
     for x, y in zip(first, again):
         np.testing.assert_array_equal(x.forces, y.forces)
 

@@ -160,7 +160,7 @@ def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = 
 
 
 DEFAULT_BATCH = 8
-"""Demonstrations reconstructed together by `evaluate_demos` (docs/evaluation.md: the measured choice)."""
+"""Demonstrations reconstructed together by `evaluate_demos` (docs/scale.md: the measured choice)."""
 
 
 def evaluate_demos(paths: Sequence[str | Path | Demo], spec: HandSpec, *, batch: int = DEFAULT_BATCH,
