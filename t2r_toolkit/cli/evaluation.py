@@ -52,8 +52,9 @@ def eval_command(
                                                           "address (auto: the running one; local: start one here). "
                                                           "Needs the ray extra.")] = None,
     batch: Annotated[int | None, typer.Option(
-        "--batch", min=1, help="Reconstruct this many DEMOs together, their physics stepped in threads "
-                               "(default 8; 1: one after another). The results are the same.")] = None,
+        "--batch", min=1, help="Reconstruct this many DEMOs together, their physics stepped in threads: faster "
+                               "with idle cores, e.g. 8 (default 1: one after another). The results are the "
+                               "same.")] = None,
     threads: Annotated[int | None, typer.Option(
         "--threads", min=0, help="Physics threads of a batch (default 0: every core).")] = None,
 ) -> None:

@@ -59,7 +59,7 @@ class DemoEvaluation:
     retarget_ms: float
     """Median retargeting time per frame [ms]."""
     reconstruct_ms: float
-    """Median reconstruction time per frame [ms]."""
+    """Median reconstruction time per frame [ms] (in a batch: a batch frame's wall time over its worlds)."""
     frames: int
     t_start: float
     """[s] the demo-clock time of the first evaluated frame (``t`` counts from it)."""
@@ -159,8 +159,9 @@ def evaluate_demo(path: str | Path | Demo, spec: HandSpec, *, retargeter: str = 
     return score_demo(item, rec.run(t - t[0], item.ref.q, item.ref.q_base, item.demo.object_pose), spec, mode)
 
 
-DEFAULT_BATCH = 8
-"""Demonstrations reconstructed together by `evaluate_demos` (docs/scale.md: the measured choice)."""
+DEFAULT_BATCH = 1
+"""Demonstrations reconstructed together by `evaluate_demos` by default: one after another, measured the fastest on
+a shared 2-core machine (a batch pays only with idle cores for its threads; docs/scale.md)."""
 
 
 def evaluate_demos(paths: Sequence[str | Path | Demo], spec: HandSpec, *, batch: int = DEFAULT_BATCH,
