@@ -255,8 +255,8 @@ class BatchReconstructor:
             dt = [float(dts[i][k]) if k else self.timestep[i] for i in ids]
             states = self.step(ids, [q[i][k] for i in ids], [q_base[i][k] for i in ids], dt,
                                [None if object_pose[i] is None else object_pose[i][k] for i in ids])
-            for i, s in zip(ids, states):
-                contact[i][k], forces[i][k], poses_out[i][k], ms[i][k] = s.contact, s.forces, s.object_pose, \
-                    s.compute_ms
+            for i, state in zip(ids, states):
+                contact[i][k], forces[i][k] = state.contact, state.forces
+                poses_out[i][k], ms[i][k] = state.object_pose, state.compute_ms
         return [reconstruction(t[i], contact[i], forces[i], poses_out[i], ms[i], self.regions, self.modes[i],
                                self.trackers[i]) for i in range(K)]
