@@ -13,30 +13,44 @@ from t2r_toolkit.sim.objects import OBJECT_BODY, copy_geoms, is_collision_geom
 
 
 # -- geometry: fingertip surface points and an object to avoid -----------------------------------------
-def support_point(model: mujoco.MjModel, data: mujoco.MjData, g: int, direction: np.ndarray) -> np.ndarray:
-    """World point of geom ``g`` furthest along ``direction`` (primitives and meshes)."""
+SUPPORT_TOLERANCE_M = 0.001
+"""[m] surface points this close to the furthest one along a direction count as furthest: a flat face (a box's
+end, a cylinder's side) has a whole patch of them, and the point taken is its middle, not the corner that a
+rounding-level tilt of the direction picks (a mirrored hand picked the other corner: 8 mm on an Inspire tip)."""
+
+
+def support_point(model: mujoco.MjModel, data: mujoco.MjData, g: int, direction: np.ndarray,
+                  tolerance: float = SUPPORT_TOLERANCE_M) -> np.ndarray:
+    """World point of geom ``g`` furthest along the unit ``direction`` (primitives and meshes): the middle of the
+    points within ``tolerance`` [m] of the furthest."""
     R = data.geom_xmat[g].reshape(3, 3)
     u = R.T @ direction
     s = model.geom_size[g]
     kind = model.geom_type[g]
     G = mujoco.mjtGeom
+
+    def side(value: float, half: float) -> float:  # a flat extent (its two ends within tolerance): its middle
+        return 0.0 if 2.0 * half * abs(value) <= tolerance else float(np.sign(value))
+
     if kind == G.mjGEOM_SPHERE:
         local = s[0] * u
     elif kind == G.mjGEOM_CAPSULE:
-        local = np.array([0, 0, np.sign(u[2]) * s[1]]) + s[0] * u
+        local = np.array([0, 0, side(u[2], s[1]) * s[1]]) + s[0] * u
     elif kind == G.mjGEOM_CYLINDER:
         radial = np.array([u[0], u[1], 0.0])
         norm = np.linalg.norm(radial)
-        local = np.array([0, 0, np.sign(u[2]) * s[1]]) + (s[0] * radial / norm if norm > 1e-12 else 0)
+        flat = s[0] * (1.0 - norm) <= tolerance  # along the axis: the whole end disc is within tolerance
+        local = np.array([0, 0, side(u[2], s[1]) * s[1]]) + (0 if flat else s[0] * radial / norm)
     elif kind == G.mjGEOM_ELLIPSOID:
         local = s**2 * u / np.linalg.norm(s * u)
     elif kind == G.mjGEOM_BOX:
-        local = np.sign(u) * s
+        local = np.array([side(u[i], s[i]) * s[i] for i in range(3)])
     elif kind == G.mjGEOM_MESH:
         mesh = model.geom_dataid[g]
         start, count = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
         verts = model.mesh_vert[start:start + count]
-        local = verts[np.argmax(verts @ u)]
+        proj = verts @ u
+        local = verts[proj >= proj.max() - tolerance].mean(axis=0)
     else:
         local = np.zeros(3)
     return data.geom_xpos[g] + R @ local
@@ -44,7 +58,8 @@ def support_point(model: mujoco.MjModel, data: mujoco.MjData, g: int, direction:
 
 def tip_surface_points(model: mujoco.MjModel, data: mujoco.MjData, frames: list[tuple[str, int]]) -> list[np.ndarray | None]:
     """For each (kind, id) frame: the point (world, at the current kinematics) of its link's collision geoms furthest
-    along the finger, i.e. from the link's joint through the frame origin; None when the link has no geoms."""
+    along the finger, i.e. from the link's joint through the frame origin (the middle of those within
+    `SUPPORT_TOLERANCE_M` of the furthest); None when the link has no geoms."""
     out = []
     for kind, i in frames:
         body = model.site_bodyid[i] if kind == "site" else i
@@ -60,8 +75,9 @@ def tip_surface_points(model: mujoco.MjModel, data: mujoco.MjData, frames: list[
         if np.linalg.norm(direction) < 1e-6:
             direction = np.mean(data.geom_xpos[geoms], axis=0) - anchor
         direction /= max(np.linalg.norm(direction), 1e-12)
-        points = [support_point(model, data, g, direction) for g in geoms]
-        out.append(max(points, key=lambda p: float(p @ direction)))
+        points = np.array([support_point(model, data, g, direction) for g in geoms])
+        proj = points @ direction
+        out.append(points[proj >= proj.max() - SUPPORT_TOLERANCE_M].mean(axis=0))
     return out
 
 
