@@ -137,8 +137,14 @@ def _check_mjcf_meshes(spec: HandSpec, mj: mujoco.MjSpec, path: Path, report: Bu
         mj.delete(mesh)
 
 
-def hand_mjspec(spec: HandSpec, *, base: BaseMode = "fixed", report: BuildReport | None = None) -> mujoco.MjSpec:
+def hand_mjspec(spec: HandSpec, *, base: BaseMode = "fixed", report: BuildReport | None = None,
+                exclude_rest_overlaps: bool = False) -> mujoco.MjSpec:
     """The hand as an MjSpec with the toolkit's actuators and region sensors (not compiled).
+
+    ``exclude_rest_overlaps``: exclude from contact the body pairs whose collision geoms overlap at rest (see
+    `_exclude_rest_overlaps`): for the physics only (`t2r_toolkit.sim.scene.attach_hand`). The IK's model keeps
+    them, as MuJoCo excludes whole bodies: its avoidance would no longer see a pair of those bodies' geoms that is
+    apart at rest (it ignores the touching geom pairs itself).
 
     Raises `ConfigErrors` listing every name of the hand file that the model does not have.
     """
@@ -157,7 +163,8 @@ def hand_mjspec(spec: HandSpec, *, base: BaseMode = "fixed", report: BuildReport
     _stiffen_couplings(spec, mj)
     _hard_joint_limits(spec, mj)
     _add_region_sensors(spec, mj)
-    _exclude_rest_overlaps(mj)
+    if exclude_rest_overlaps:
+        _exclude_rest_overlaps(mj)
     return mj
 
 
@@ -169,7 +176,7 @@ def _exclude_rest_overlaps(mj: mujoco.MjSpec) -> None:
     IK ignores them (`t2r_toolkit.reference.ik`, the pairs that touch at rest). Left in the physics, the two bodies
     push each other apart at every step and hold a finger off its target: the dexi-rs LEAP URDF's thumb pressed its
     scaffolded palm pad with 5 N through a whole replay and rarely lifted the cube. MuJoCo excludes whole bodies,
-    so the IK (which ignores geom pairs) stays the stricter of the two."""
+    so the IK (which ignores geom pairs, on a model without these excludes) stays the stricter of the two."""
     model = mj.copy().compile()
     data = mujoco.MjData(model)
     for j in range(model.njnt):

@@ -64,7 +64,7 @@ def attach_hand(
     only contacts with that body, so self-contact (a thumb on the palm) never lights a region.
     Returns the prefix, for `HandModel(spec, model, prefix=...)`.
     """
-    hand = hand_mjspec(spec, base=base)
+    hand = hand_mjspec(spec, base=base, exclude_rest_overlaps=True)  # the physics: see hand_mjspec
     if touch is not None:
         for sensor in hand.sensors:
             if sensor.type == mujoco.mjtSensor.mjSENS_CONTACT:

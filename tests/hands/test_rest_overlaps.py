@@ -1,6 +1,8 @@
 """Collision geoms that overlap in the rest pose (the model's design: boxes fitted to neighbouring parts, a palm pad
 over the thumb's base) are excluded from contact in the simulation, as the IK ignores them; every other pair
-collides. Left in, the dexi-rs LEAP URDF's scaffolded palm pad pressed its thumb with 5 N through every replay."""
+collides. Left in, the dexi-rs LEAP URDF's scaffolded palm pad pressed its thumb with 5 N through every replay.
+The excludes are the simulation's only: the IK's model keeps every body pair (MuJoCo excludes whole bodies, and the
+IK's avoidance, which ignores the geom pairs that touch at rest, would no longer see the others)."""
 
 from __future__ import annotations
 
@@ -68,7 +70,29 @@ def test_only_the_pairs_that_overlap_at_rest_stop_colliding(tmp_path):
                                                 "fusestatic=\"false\"/></mujoco>")).compile()
     assert frozenset(("palm", "a2")) in contacts(raw, {})  # the URDF as MuJoCo imports it: pressed apart at rest
     for base in ("fixed", "floating"):
-        model = hand_mjspec(spec, base=base).compile()
+        model = hand_mjspec(spec, base=base, exclude_rest_overlaps=True).compile()
         assert frozenset(("palm", "a2")) not in contacts(model, {})
         folded = contacts(model, {"jb1": -np.pi / 2, "jb2": -np.pi / 2})  # b2 pointing down into the palm
         assert frozenset(("palm", "b2")) in folded, (base, folded)
+
+
+def test_the_excludes_reach_the_simulation_not_the_ik(tmp_path):
+    """The IK's model (``hand_mjspec``'s default, what `KinematicReference` compiles) keeps the palm-a2 pair, so its
+    avoidance still sees a2's other geoms against the palm; the simulated scene (`attach_hand`) excludes it."""
+    from t2r_toolkit.reference.ik import KinematicReference
+    from t2r_toolkit.reference.options import RetargetOptions
+    from t2r_toolkit.sim.scene import attach_hand, new_scene
+
+    (tmp_path / "fold.urdf").write_text(URDF)
+    (tmp_path / "fold.toml").write_text(TOML)
+    spec = load_hand_spec(tmp_path / "fold.toml")
+    ik = KinematicReference(spec, RetargetOptions(wrist="fixed"))
+    pairs = {frozenset((ik.model.body(int(a)).name, ik.model.body(int(b)).name))
+             for a, b in zip(ik.model.exclude_signature >> 16, ik.model.exclude_signature & 0xFFFF)}
+    assert frozenset(("palm", "a2")) not in pairs
+    scene = new_scene()
+    attach_hand(scene, spec, prefix="r/")
+    sim = scene.compile()
+    sim_pairs = {frozenset((sim.body(int(a)).name, sim.body(int(b)).name))
+                 for a, b in zip(sim.exclude_signature >> 16, sim.exclude_signature & 0xFFFF)}
+    assert frozenset(("r/palm", "r/a2")) in sim_pairs
