@@ -11,7 +11,6 @@ from t2r_toolkit.errors import T2RError
 from t2r_toolkit.geometry import body_matrix
 from t2r_toolkit.sim.objects import OBJECT_BODY, copy_geoms, is_collision_geom
 
-
 # -- geometry: fingertip surface points and an object to avoid -----------------------------------------
 SUPPORT_TOLERANCE_M = 0.001
 """[m] surface points this close to the furthest one along a direction count as furthest: a flat face (a box's
