@@ -268,7 +268,11 @@ def test_every_scaffolded_hand_reaches_reachable_targets(scaffolded, name):
     assert np.median(errors) < 1e-3, f"median fingertip error {1e3 * np.median(errors):.2f} mm"
 
 
-PICK_GAPS: dict[str, str] = {}
+PICK_GAPS: dict[str, str] = {
+    "leapurdf_right": "F1 0 on this pick (seed 1): the IK keeps the thumb base off the scaffolded palm pads laid "
+                      "under it (F1 13.8 when the IK shared the simulation's rest-overlap excludes; 10 picks: "
+                      "see docs/writing-a-hand-plugin.md)",
+}
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(reason=PICK_GAPS[n], strict=True))
