@@ -1,5 +1,5 @@
-"""The IK's two cold starts side by side on LEAP: ``fast`` (the default: the seed table, falling back to the search
-where it leaves fingers penetrating or just short) and ``search`` (many seeds), in one run.
+"""The IK's two cold starts side by side on LEAP: ``search`` (the default: many seeds) and ``fast`` (the seed table,
+falling back to the search where it leaves fingers penetrating or just short), in one run.
 
     python benchmarks/bench_cold_start.py [--out benchmarks/results/cold_start.json]
 

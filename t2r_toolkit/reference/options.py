@@ -77,13 +77,13 @@ class RetargetOptions:
     objective gains less than ``converged`` or a step is below ``step_tolerance``."""
     first_iterations: int = 100
     """Iterations per seed of a ``search`` cold start (the first frame, and after a reset)."""
-    cold_start: Literal["search", "fast"] = "fast"
-    """fast (the default): from the table's seed alone, 10 iterations (3-5 ms; retries for a finger just short of
-    its targets), and the search where that leaves fingers penetrating or one just short of reachable targets
-    (about 1 cold start in 25 on LEAP's human inputs). search: solve from ``cold_seeds`` seeds (the nearest of a
-    table of forward-kinematics samples per finger, the current pose, mid-range, random) and keep each finger's
-    best: 35-115 ms on LEAP's human inputs; on reachable targets it ends every finger within 1 mm, where fast can
-    leave one on another branch (see docs/retargeting.md)."""
+    cold_start: Literal["search", "fast"] = "search"
+    """search (the default): solve from ``cold_seeds`` seeds (the nearest of a table of forward-kinematics samples
+    per finger, the current pose, mid-range, random) and keep each finger's best: 35-115 ms on LEAP's human inputs.
+    fast: from the table's seed alone, 10 iterations (3-5 ms; retries for a finger just short of its targets), and
+    the search where that leaves fingers penetrating or one just short of reachable targets (about 1 cold start in
+    12 on LEAP's human inputs). Not the default: its other branches gave 2 of 16 synthetic episodes a safety stop
+    where the search gave none (see docs/retargeting.md)."""
     cold_tolerance_m: float = 5e-4
     """A search cold start stops trying seeds once every finger's keypoints are this close [m]."""
     cold_seeds: int = 8
