@@ -286,11 +286,20 @@ class KinematicReference(LevenbergMarquardt):
         body = int(np.nonzero(self.model.body_mocapid == mocap)[0][0])
         return [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == body]
 
+    @property
+    def passing_links(self) -> dict[str, np.ndarray]:
+        """finger -> the collision geoms of its last link (the moving link its tip frame is welded to, and what hangs
+        below it), which may enter the object while the finger is on its contact target; empty without contact
+        targets."""
+        return dict(self._last_links)
+
     def _finger_last_links(self) -> dict[str, np.ndarray]:
         out = {}
         for row, _, finger in self._contact_rows:
             kind, i = self.frames[row]
-            out[finger] = link_geoms(self.model, int(self.model.site_bodyid[i] if kind == "site" else i))
+            body = int(self.model.site_bodyid[i] if kind == "site" else i)
+            # the moving link the frame is welded to: a URDF's fixed tip link (Shadow's fftip) carries no geoms
+            out[finger] = link_geoms(self.model, int(self.model.body_weldid[body]))
         return out
 
     def _collision_limit(self) -> ContactAvoidanceLimit | None:

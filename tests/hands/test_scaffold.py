@@ -275,6 +275,28 @@ PICK_GAPS: dict[str, str] = {
 }
 
 
+@pytest.mark.parametrize("name", HANDS)
+def test_a_finger_on_its_contact_target_may_press_its_moving_link_into_the_object(scaffolded, pick_demo, name):
+    """`kinematic:contact` lets the last link of a finger on its contact target into the object: the moving link its
+    tip frame is welded to (Shadow's tip sites sit on fixed ``*tip`` links without geoms: none of its fingers could
+    press before), with that link's collision geoms."""
+    from t2r_toolkit.demo.prepare import prepare
+    from t2r_toolkit.retarget.registry import build_retargeter
+    from t2r_toolkit.sim.objects import scene_builder, task_object_geometry
+
+    spec = spec_of(scaffolded, name)
+    demo = prepare(pick_demo[spec.side], 30.0, touch=False, purpose="to test")
+    geometry = task_object_geometry(scene_builder(demo.meta), demo.meta.object or "object")
+    reference = build_retargeter("kinematic:contact", spec, geometry=geometry).reference
+    model = reference.model
+    assert len(reference.passing_links) == sum(kp.human in (4, 8, 12, 16, 20) for kp in spec.keypoints)
+    for finger, geoms in reference.passing_links.items():
+        assert len(geoms), (name, finger)
+        links = {int(model.body_weldid[model.geom_bodyid[g]]) for g in geoms}
+        assert all(model.body_jntnum[b] > 0 for b in links), (name, finger)  # moving links, not fixed tip bodies
+        assert all(model.geom_contype[g] for g in geoms)
+
+
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(reason=PICK_GAPS[n], strict=True))
                                   if n in PICK_GAPS else n for n in HANDS])
 def test_every_scaffolded_hand_scores_a_synthetic_pick(scaffolded, pick_demo, name):
