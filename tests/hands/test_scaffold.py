@@ -268,13 +268,6 @@ def test_every_scaffolded_hand_reaches_reachable_targets(scaffolded, name):
     assert np.median(errors) < 1e-3, f"median fingertip error {1e3 * np.median(errors):.2f} mm"
 
 
-PICK_GAPS: dict[str, str] = {
-    "leapurdf_right": "F1 0 on this pick (seed 1): the IK keeps the thumb base off the scaffolded palm pads laid "
-                      "under it (F1 13.8 when the IK shared the simulation's rest-overlap excludes; 10 picks: "
-                      "see docs/writing-a-hand-plugin.md)",
-}
-
-
 @pytest.mark.parametrize("name", HANDS)
 def test_a_finger_on_its_contact_target_may_press_its_moving_link_into_the_object(scaffolded, pick_demo, name):
     """`kinematic:contact` lets the last link of a finger on its contact target into the object: the moving link its
@@ -297,8 +290,7 @@ def test_a_finger_on_its_contact_target_may_press_its_moving_link_into_the_objec
         assert all(model.geom_contype[g] for g in geoms)
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(reason=PICK_GAPS[n], strict=True))
-                                  if n in PICK_GAPS else n for n in HANDS])
+@pytest.mark.parametrize("name", HANDS)
 def test_every_scaffolded_hand_scores_a_synthetic_pick(scaffolded, pick_demo, name):
     from t2r_toolkit.eval.evaluate import evaluate_demo
 
