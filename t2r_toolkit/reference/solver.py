@@ -340,9 +340,9 @@ class LevenbergMarquardt:
 
     def _fast_cold_solve(self, targets: np.ndarray) -> int:
         """A fast cold start (`_table_cold_solve`); where it leaves fingers penetrating deeper than
-        ``COLD_PENETRATION_M`` (fingers seeded into each other, backed off and tunnelling on the way back: 3 of 73
-        cold starts on LEAP's human inputs) the search (`_search_cold_solve`) solves the frame again from the same
-        start, so a cold start never outputs a penetrating hand."""
+        ``COLD_PENETRATION_M`` (fingers seeded into each other, backed off and tunnelling on the way back) or a
+        finger in ``SEARCH_BAND_M``, the search (`_search_cold_solve`) solves the frame again from the same start
+        (6 of 73 cold starts on LEAP's human inputs), so a fast cold start never outputs a penetrating hand."""
         data = self.configuration.data
         start = data.qpos.copy()
         done = self._table_cold_solve(targets)
