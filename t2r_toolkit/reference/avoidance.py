@@ -80,8 +80,10 @@ def avoidance_limit(model: mujoco.MjModel, groups: CollisionGroups, opt: Retarge
 
 
 def link_geoms(model: mujoco.MjModel, body: int) -> np.ndarray:
-    """The avoided geoms (contact bits set) of ``body`` and the bodies below it: a finger's last link, whose pad a
-    contact target puts into the object."""
+    """The avoided geoms (contact bits set) of the moving link ``body`` is welded to and the bodies below it: a
+    finger's last link, whose pad a contact target puts into the object (a URDF's tip frame often sits on a fixed
+    child link without geoms: Shadow's ``fftip``)."""
+    body = int(model.body_weldid[body])
     below = np.zeros(model.nbody, bool)
     below[body] = True
     for b in range(body + 1, model.nbody):  # MuJoCo numbers a body after its parent

@@ -297,9 +297,7 @@ class KinematicReference(LevenbergMarquardt):
         out = {}
         for row, _, finger in self._contact_rows:
             kind, i = self.frames[row]
-            body = int(self.model.site_bodyid[i] if kind == "site" else i)
-            # the moving link the frame is welded to: a URDF's fixed tip link (Shadow's fftip) carries no geoms
-            out[finger] = link_geoms(self.model, int(self.model.body_weldid[body]))
+            out[finger] = link_geoms(self.model, int(self.model.site_bodyid[i] if kind == "site" else i))
         return out
 
     def _collision_limit(self) -> ContactAvoidanceLimit | None:
